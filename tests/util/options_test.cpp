@@ -1,0 +1,64 @@
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+
+#include "dsmloop/util/options.h"
+#include "dsmloop/util/options_io.h"
+
+namespace dsmloop {
+namespace {
+
+struct Inner {
+  double huber = 9.0;
+  template <class V>
+  void visit(V& v) { v("huber", huber); }
+  void check() const { requireOption(huber > 0, "inner.huber", "must be > 0"); }
+};
+struct Outer {
+  int levels = 4;
+  bool flag = false;
+  std::string name = "x";
+  Inner inner;
+  template <class V>
+  void visit(V& v) { v("levels", levels); v("flag", flag); v("name", name); v("inner", inner); }
+  void check() const { inner.check(); requireOption(levels >= 1, "levels", "must be >= 1"); }
+};
+
+std::string writeTemp(const std::string& text) {
+  static int n = 0;
+  const auto p = std::filesystem::temp_directory_path() / ("dsmloop_opt_" + std::to_string(::getpid()) + "_" + std::to_string(n++) + ".yaml");
+  std::ofstream(p) << text;
+  return p.string();
+}
+
+TEST(Options, YamlRoundTrip) {
+  Outer o;
+  o.levels = 6; o.flag = true; o.name = "abc"; o.inner.huber = 2.5;
+  const std::string path = writeTemp(jsonToYaml(optionsToJson(o)));
+  Outer back;
+  loadOptionsFile(path, back);
+  EXPECT_EQ(back.levels, 6);
+  EXPECT_TRUE(back.flag);
+  EXPECT_EQ(back.name, "abc");
+  EXPECT_DOUBLE_EQ(back.inner.huber, 2.5);
+}
+
+TEST(Options, UnknownKeyIsRejected) {
+  Outer o;
+  EXPECT_THROW(loadOptionsFile(writeTemp("levels: 3\nlevles: 4\n"), o), InputError);
+  EXPECT_THROW(loadOptionsFile(writeTemp("inner:\n  hubr: 1\n"), o), InputError);
+}
+
+TEST(Options, BadValuesAreRejected) {
+  Outer o;
+  EXPECT_THROW(loadOptionsFile(writeTemp("levels: 0\n"), o), InputError);
+  EXPECT_THROW(loadOptionsFile(writeTemp("inner:\n  huber: .nan\n"), o), InputError);
+  EXPECT_THROW(loadOptionsFile(writeTemp("levels: abc\n"), o), InputError);
+  EXPECT_THROW(loadOptionsFile(writeTemp("flag: 3\n"), o), InputError);
+  EXPECT_THROW(loadOptionsFile("/nonexistent/file.yaml", o), InputError);
+  EXPECT_THROW(loadOptionsFile(writeTemp("levels: [1, 2\n"), o), InputError);
+}
+
+}  // namespace
+}  // namespace dsmloop
