@@ -1,0 +1,112 @@
+#pragma once
+// Trajectory evaluation that reproduces evo (evo_ape / evo_rpe) step by step:
+//   1. association: for each pose of the shorter trajectory, the nearest timestamp of the longer
+//      one within max_diff (evo's sync.associate_trajectories: pairs in the shorter one's order, a
+//      pose of the longer one may be used twice, ties go to the earlier pose; equal lengths: the
+//      estimate is "shorter"). KITTI trajectories (by_index) are paired by index and must have the
+//      same length.
+//   2. alignment of the estimate onto the reference: Umeyama SE(3) (--align), Sim(3) (--align
+//      --correct_scale), scale only (--correct_scale), or the first pose (--align_origin); the
+//      first n_to_align pairs are used (-1: all).
+//   3. APE: per pose, error of E = T_est^-1 * T_ref; RPE: per pair (i, j = i + delta frames),
+//      E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) with Q the reference and P the estimate.
+//   4. statistics as evo: rmse, mean, median, std (population), min, max, sse.
+// Poses are T_world_cam (camera-to-world); timestamps int64 ns.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "dsmloop/geometry/sim3.h"
+#include "dsmloop/io/trajectory.h"
+#include "dsmloop/util/options.h"
+
+namespace dsmloop {
+
+/// What part of the error pose E is measured (evo's -r/--pose_relation).
+enum class PoseRelation { TransPart, AngleDeg, AngleRad, RotPart, Full };
+/// Accepts evo's names: trans_part, angle_deg, angle_rad, rot_part, full. Throws InputError.
+PoseRelation parsePoseRelation(const std::string& name);
+std::string toString(PoseRelation r);     ///< evo's short name
+std::string describe(PoseRelation r);     ///< "translation part", ...
+std::string unitOf(PoseRelation r);       ///< "m", "deg", "rad", "unit-less"
+
+struct EvalOptions {
+  double max_diff_s = 0.01;    ///< association: max |t_ref - t_est| in seconds (evo --t_max_diff)
+  double offset_s = 0.0;       ///< association: added to the estimate's timestamps (evo --t_offset)
+  bool align = false;          ///< Umeyama SE(3) alignment (evo -a)
+  bool correct_scale = false;  ///< with align: Sim(3); alone: scale only (evo -s)
+  bool align_origin = false;   ///< align the first poses (evo --align_origin)
+  int n_to_align = -1;         ///< use only the first n pairs for alignment; -1 all (evo --n_to_align)
+  std::string pose_relation = "trans_part";  ///< for both APE and RPE (evo -r)
+  int delta = 1;               ///< RPE: distance of the pairs in frames (evo --delta, --delta_unit f)
+  bool all_pairs = false;      ///< RPE: every i, not only i = 0, delta, 2 delta, ... (evo --all_pairs)
+
+  template <class V>
+  void visit(V& v) {
+    v("max_diff_s", max_diff_s); v("offset_s", offset_s); v("align", align);
+    v("correct_scale", correct_scale); v("align_origin", align_origin); v("n_to_align", n_to_align);
+    v("pose_relation", pose_relation); v("delta", delta); v("all_pairs", all_pairs);
+  }
+  void check() const;
+};
+
+/// The matched pairs: ref.t_ns[ref_idx[k]] pairs with est.t_ns[est_idx[k]].
+struct Association {
+  std::vector<size_t> ref_idx, est_idx;
+  size_t size() const { return ref_idx.size(); }
+};
+
+/// Associates as evo does (see the top of this file). Throws InputError when nothing matches or
+/// when index-paired trajectories differ in length.
+Association associate(const Trajectory& ref, const Trajectory& est, double max_diff_s, double offset_s);
+
+/// The sub-trajectory at the given indices (in that order).
+Trajectory select(const Trajectory& traj, const std::vector<size_t>& idx);
+
+struct ErrorStats {
+  size_t count = 0;
+  double rmse = 0, mean = 0, median = 0, std = 0, min = 0, max = 0, sse = 0;
+};
+/// evo's statistics; throws std::invalid_argument for an empty vector.
+ErrorStats errorStats(const std::vector<double>& errors);
+
+struct Alignment {
+  Sim3 S_ref_est;           ///< applied to the estimate's positions (identity if no alignment)
+  bool degenerate = false;  ///< Umeyama on collinear positions: rotation about the line is arbitrary
+};
+/// Aligns est (already associated with ref, same length) onto ref in place, as evo does: positions
+/// p -> S_ref_est * p, rotations R -> R(S_ref_est) * R. Throws InputError when scale is requested
+/// but the estimate's positions all coincide.
+Alignment alignTrajectory(Trajectory& est, const Trajectory& ref, const EvalOptions& options);
+/// Human-readable description of the alignment, as in evo's titles.
+std::string alignmentTitle(const EvalOptions& options);
+
+/// Error of one error pose E under a relation.
+double poseError(const SE3& E, PoseRelation relation);
+
+struct MetricResult {
+  std::string name;               ///< "APE" or "RPE"
+  std::string title;              ///< "APE w.r.t. translation part (m)" (+ alignment line)
+  std::string unit;
+  std::vector<double> errors;
+  std::vector<int64_t> t_ns;      ///< timestamp of the estimate pose (APE) or of the pair's 2nd pose (RPE)
+  ErrorStats stats;
+};
+
+/// Errors of aligned, associated trajectories of equal length.
+MetricResult computeApe(const Trajectory& ref, const Trajectory& est, PoseRelation relation);
+MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation, int delta,
+                        bool all_pairs);
+
+struct EvalResult {
+  size_t ref_poses = 0, est_poses = 0;
+  Association association;
+  Trajectory ref_matched, est_aligned;  ///< associated poses; the estimate after alignment
+  Alignment alignment;
+  MetricResult ape, rpe;
+};
+
+/// The whole evaluation: associate, align, APE and RPE. Calls options.check().
+EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOptions& options);
+
+}  // namespace dsmloop

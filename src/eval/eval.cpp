@@ -1,0 +1,282 @@
+#include "dsmloop/eval/eval.h"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+
+#include "dsmloop/geometry/umeyama.h"
+#include "dsmloop/util/error.h"
+
+namespace dsmloop {
+
+PoseRelation parsePoseRelation(const std::string& name) {
+  if (name == "trans_part") return PoseRelation::TransPart;
+  if (name == "angle_deg") return PoseRelation::AngleDeg;
+  if (name == "angle_rad") return PoseRelation::AngleRad;
+  if (name == "rot_part") return PoseRelation::RotPart;
+  if (name == "full") return PoseRelation::Full;
+  throw InputError("pose relation '" + name + "': expected trans_part, angle_deg, angle_rad, rot_part or full");
+}
+
+std::string toString(PoseRelation r) {
+  switch (r) {
+    case PoseRelation::TransPart: return "trans_part";
+    case PoseRelation::AngleDeg: return "angle_deg";
+    case PoseRelation::AngleRad: return "angle_rad";
+    case PoseRelation::RotPart: return "rot_part";
+    case PoseRelation::Full: return "full";
+  }
+  return "trans_part";
+}
+
+std::string describe(PoseRelation r) {
+  switch (r) {
+    case PoseRelation::TransPart: return "translation part";
+    case PoseRelation::AngleDeg: return "rotation angle in degrees";
+    case PoseRelation::AngleRad: return "rotation angle in radians";
+    case PoseRelation::RotPart: return "rotation part";
+    case PoseRelation::Full: return "full transformation";
+  }
+  return "";
+}
+
+std::string unitOf(PoseRelation r) {
+  switch (r) {
+    case PoseRelation::TransPart: return "m";
+    case PoseRelation::AngleDeg: return "deg";
+    case PoseRelation::AngleRad: return "rad";
+    case PoseRelation::RotPart:
+    case PoseRelation::Full: return "unit-less";
+  }
+  return "";
+}
+
+void EvalOptions::check() const {
+  requireOption(std::isfinite(max_diff_s) && max_diff_s >= 0.0 && max_diff_s < 1e6, "eval.max_diff_s",
+                "must be a finite number >= 0 (seconds)");
+  requireOption(std::isfinite(offset_s) && std::abs(offset_s) < 1e9, "eval.offset_s",
+                "must be a finite number of seconds");
+  requireOption(n_to_align == -1 || n_to_align >= 1, "eval.n_to_align", "must be -1 (all) or >= 1");
+  requireOption(!(align && align_origin), "eval.align_origin", "cannot be combined with align");
+  requireOption(!(correct_scale && align_origin), "eval.align_origin", "cannot be combined with correct_scale");
+  requireOption(delta >= 1, "eval.delta", "must be >= 1 (frames)");
+  parsePoseRelation(pose_relation);
+}
+
+Association associate(const Trajectory& ref, const Trajectory& est, double max_diff_s, double offset_s) {
+  if (ref.empty() || est.empty()) throw InputError("association: a trajectory is empty");
+  Association a;
+  if (ref.by_index || est.by_index) {
+    if (ref.size() != est.size())
+      throw InputError(fmt::format("association by index (KITTI): the reference has {} poses, the estimate {}",
+                                   ref.size(), est.size()));
+    for (size_t i = 0; i < ref.size(); ++i) {
+      a.ref_idx.push_back(i);
+      a.est_idx.push_back(i);
+    }
+    return a;
+  }
+  const int64_t max_diff = std::llround(max_diff_s * 1e9);
+  const int64_t offset = std::llround(offset_s * 1e9);
+  // evo: the shorter trajectory (the estimate when equal) looks up the nearest pose of the longer.
+  const bool est_longer = est.size() > ref.size();
+  const std::vector<int64_t>& shortt = est_longer ? ref.t_ns : est.t_ns;
+  const std::vector<int64_t>& longt = est_longer ? est.t_ns : ref.t_ns;
+  // The offset is added to the estimate's stamps: to the long ones, or subtracted from the short.
+  const int64_t long_shift = est_longer ? offset : -offset;
+  std::vector<size_t>& short_idx = est_longer ? a.ref_idx : a.est_idx;
+  std::vector<size_t>& long_idx = est_longer ? a.est_idx : a.ref_idx;
+  for (size_t i = 0; i < shortt.size(); ++i) {
+    const int64_t s = shortt[i] - long_shift;  // compare s against the unshifted long stamps
+    const auto it = std::lower_bound(longt.begin(), longt.end(), s);
+    size_t best = longt.size();
+    int64_t best_d = 0;
+    if (it != longt.begin()) {
+      best = static_cast<size_t>(it - longt.begin()) - 1;
+      best_d = s - longt[best];
+    }
+    if (it != longt.end()) {
+      const int64_t d = *it - s;
+      if (best == longt.size() || d < best_d) {  // ties keep the earlier pose, as numpy's argmin
+        best = static_cast<size_t>(it - longt.begin());
+        best_d = d;
+      }
+    }
+    if (best_d <= max_diff) {
+      short_idx.push_back(i);
+      long_idx.push_back(best);
+    }
+  }
+  if (a.size() == 0)
+    throw InputError(fmt::format("association: no matching timestamps with max. time difference {} s and "
+                                 "offset {} s (reference {:.3f}..{:.3f} s, estimate {:.3f}..{:.3f} s)",
+                                 max_diff_s, offset_s, nsToSec(ref.t_ns.front()), nsToSec(ref.t_ns.back()),
+                                 nsToSec(est.t_ns.front()), nsToSec(est.t_ns.back())));
+  return a;
+}
+
+Trajectory select(const Trajectory& traj, const std::vector<size_t>& idx) {
+  Trajectory out;
+  out.by_index = traj.by_index;
+  out.t_ns.reserve(idx.size());
+  out.T_world_cam.reserve(idx.size());
+  for (size_t i : idx) out.push_back(traj.t_ns.at(i), traj.T_world_cam.at(i));
+  return out;
+}
+
+ErrorStats errorStats(const std::vector<double>& errors) {
+  if (errors.empty()) throw std::invalid_argument("errorStats: no errors");
+  ErrorStats s;
+  s.count = errors.size();
+  const double n = static_cast<double>(errors.size());
+  double sum = 0.0, sse = 0.0;
+  s.min = errors[0];
+  s.max = errors[0];
+  for (double e : errors) {
+    sum += e;
+    sse += e * e;
+    s.min = std::min(s.min, e);
+    s.max = std::max(s.max, e);
+  }
+  s.mean = sum / n;
+  s.sse = sse;
+  s.rmse = std::sqrt(sse / n);
+  double var = 0.0;
+  for (double e : errors) var += (e - s.mean) * (e - s.mean);
+  s.std = std::sqrt(var / n);
+  std::vector<double> sorted = errors;
+  std::sort(sorted.begin(), sorted.end());
+  const size_t m = sorted.size() / 2;
+  s.median = sorted.size() % 2 ? sorted[m] : 0.5 * (sorted[m - 1] + sorted[m]);
+  return s;
+}
+
+std::string alignmentTitle(const EvalOptions& o) {
+  std::string t;
+  if (o.align && !o.correct_scale) t = "with SE(3) Umeyama alignment";
+  else if (o.align && o.correct_scale) t = "with Sim(3) Umeyama alignment";
+  else if (o.correct_scale) t = "scale corrected";
+  else if (!o.align_origin) t = "not aligned";
+  if ((o.align || o.correct_scale) && o.n_to_align != -1) t += fmt::format(" (aligned poses: {})", o.n_to_align);
+  if (o.align_origin) t = "with origin alignment";
+  return t;
+}
+
+Alignment alignTrajectory(Trajectory& est, const Trajectory& ref, const EvalOptions& o) {
+  if (est.size() != ref.size()) throw std::invalid_argument("alignTrajectory: trajectories differ in length");
+  if (o.align && o.align_origin) throw InputError("alignment: align and align_origin cannot be combined");
+  Alignment res;
+  if (est.empty()) return res;
+  if (o.align || o.correct_scale) {
+    const size_t n = o.n_to_align < 0 ? est.size() : std::min(est.size(), static_cast<size_t>(o.n_to_align));
+    std::vector<Vec3> a(n), b(n);
+    for (size_t i = 0; i < n; ++i) {
+      a[i] = est.T_world_cam[i].translation();
+      b[i] = ref.T_world_cam[i].translation();
+    }
+    const UmeyamaResult u = umeyamaAlignment(a, b, o.correct_scale);
+    if (!o.align) {
+      // Scale only: translations scaled, rotations untouched (evo's correct_only_scale).
+      res.S_ref_est = Sim3(Quat::Identity(), Vec3::Zero(), u.S_b_a.scale());
+    } else {
+      res.S_ref_est = u.S_b_a;
+      res.degenerate = u.degenerate;
+    }
+  } else if (o.align_origin) {
+    const SE3 T = ref.T_world_cam.front() * est.T_world_cam.front().inverse();
+    res.S_ref_est = Sim3(T, 1.0);
+  } else {
+    return res;
+  }
+  const Sim3& S = res.S_ref_est;
+  for (SE3& T : est.T_world_cam) T = SE3(S.quat() * T.quat(), S * T.translation());
+  return res;
+}
+
+double poseError(const SE3& E, PoseRelation relation) {
+  switch (relation) {
+    case PoseRelation::TransPart: return E.translation().norm();
+    case PoseRelation::AngleRad: return so3Log(E.quat()).norm();
+    case PoseRelation::AngleDeg: return so3Log(E.quat()).norm() * (180.0 / M_PI);
+    case PoseRelation::RotPart: return (E.rotation() - Mat3::Identity()).norm();
+    case PoseRelation::Full: return (E.matrix() - Mat4::Identity()).norm();
+  }
+  return 0.0;
+}
+
+namespace {
+std::string metricTitle(const std::string& name, PoseRelation r) {
+  return fmt::format("{} w.r.t. {} ({})", name, describe(r), unitOf(r));
+}
+}  // namespace
+
+MetricResult computeApe(const Trajectory& ref, const Trajectory& est, PoseRelation relation) {
+  if (ref.size() != est.size()) throw std::invalid_argument("computeApe: trajectories differ in length");
+  if (ref.empty()) throw InputError("APE: no poses");
+  MetricResult m;
+  m.name = "APE";
+  m.title = metricTitle("APE", relation);
+  m.unit = unitOf(relation);
+  m.errors.reserve(ref.size());
+  for (size_t i = 0; i < ref.size(); ++i) {
+    const SE3& P = est.T_world_cam[i];
+    const SE3& Q = ref.T_world_cam[i];
+    // evo measures the translation part as |p_est - p_ref| (the same as |t(P^-1 Q)|).
+    const double e = relation == PoseRelation::TransPart ? (P.translation() - Q.translation()).norm()
+                                                         : poseError(P.inverse() * Q, relation);
+    m.errors.push_back(e);
+    m.t_ns.push_back(est.t_ns[i]);
+  }
+  m.stats = errorStats(m.errors);
+  return m;
+}
+
+MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation, int delta,
+                        bool all_pairs) {
+  if (ref.size() != est.size()) throw std::invalid_argument("computeRpe: trajectories differ in length");
+  if (delta < 1) throw InputError("RPE: delta must be >= 1");
+  MetricResult m;
+  m.name = "RPE";
+  m.title = metricTitle("RPE", relation) +
+            fmt::format("\nfor delta = {} (frames) using {} pairs", delta, all_pairs ? "all" : "consecutive");
+  m.unit = unitOf(relation);
+  const size_t d = static_cast<size_t>(delta);
+  const size_t step = all_pairs ? 1 : d;
+  for (size_t i = 0; i + d < ref.size(); i += step) {
+    const size_t j = i + d;
+    const SE3 Q_rel = ref.T_world_cam[i].inverse() * ref.T_world_cam[j];
+    const SE3 P_rel = est.T_world_cam[i].inverse() * est.T_world_cam[j];
+    m.errors.push_back(poseError(Q_rel.inverse() * P_rel, relation));
+    m.t_ns.push_back(est.t_ns[j]);
+  }
+  if (m.errors.empty())
+    throw InputError(fmt::format("RPE: {} associated poses are too few for delta = {} frames", ref.size(), delta));
+  m.stats = errorStats(m.errors);
+  return m;
+}
+
+EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOptions& options) {
+  options.check();
+  const PoseRelation rel = parsePoseRelation(options.pose_relation);
+  EvalResult r;
+  r.ref_poses = ref.size();
+  r.est_poses = est.size();
+  r.association = associate(ref, est, options.max_diff_s, options.offset_s);
+  r.ref_matched = select(ref, r.association.ref_idx);
+  r.est_aligned = select(est, r.association.est_idx);
+  r.alignment = alignTrajectory(r.est_aligned, r.ref_matched, options);
+  r.ape = computeApe(r.ref_matched, r.est_aligned, rel);
+  r.ape.title += "\n(" + alignmentTitle(options) + ")";
+  if (r.ref_matched.size() > static_cast<size_t>(options.delta)) {
+    r.rpe = computeRpe(r.ref_matched, r.est_aligned, rel, options.delta, options.all_pairs);
+    r.rpe.title += "\n(" + alignmentTitle(options) + ")";
+  } else {
+    r.rpe.name = "RPE";
+    r.rpe.title = "RPE: too few associated poses for delta = " + std::to_string(options.delta);
+  }
+  return r;
+}
+
+}  // namespace dsmloop
