@@ -25,7 +25,7 @@ if(CCACHE_PROGRAM)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d videoio)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d video videoio)
 find_package(Ceres REQUIRED)
 find_package(TBB REQUIRED)
 find_package(yaml-cpp REQUIRED)
@@ -34,6 +34,7 @@ find_package(CLI11 REQUIRED)
 find_package(fmt REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)  # io: TUM monoVO images.zip
 
 # One static library per module (src/<module>/*.cpp), so a module builds and tests on its own.
 # All of them together form the `dsmloop` library target.
@@ -65,11 +66,11 @@ function(dsmloop_module name)
   set(DSMLOOP_MODULES ${DSMLOOP_MODULES} ${name} PARENT_SCOPE)
 endfunction()
 
-set(OPENCV_LIBS opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d opencv_videoio)
+set(OPENCV_LIBS opencv_core opencv_imgproc opencv_imgcodecs opencv_features2d opencv_calib3d opencv_video opencv_videoio)
 
 dsmloop_module(util     DEPS fmt::fmt spdlog::spdlog yaml-cpp nlohmann_json::nlohmann_json Threads::Threads)
 dsmloop_module(geometry DEPS util Eigen3::Eigen Ceres::ceres)
-dsmloop_module(io       DEPS util geometry ${OPENCV_LIBS})
+dsmloop_module(io       DEPS util geometry ${OPENCV_LIBS} ZLIB::ZLIB Threads::Threads)
 dsmloop_module(image    DEPS util io ${OPENCV_LIBS})
 dsmloop_module(eval     DEPS util geometry io)
 dsmloop_module(synth    DEPS util geometry io ${OPENCV_LIBS})
