@@ -5,7 +5,7 @@ set -euo pipefail
 
 PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config
-  libopencv-dev libeigen3-dev libceres-dev libtbb-dev libyaml-cpp-dev
+  libopencv-dev zlib1g-dev libeigen3-dev libceres-dev libtbb-dev libyaml-cpp-dev
   nlohmann-json3-dev libcli11-dev libfmt-dev libspdlog-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy python3-matplotlib

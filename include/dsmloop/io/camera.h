@@ -55,12 +55,30 @@ struct CameraCalibration {
 /// camera_model set to pinhole/fisheye/fov. Throws InputError naming the file.
 CameraCalibration readCalibrationYaml(const std::string& path);
 
+/// Reads an already parsed calibration YAML text (the `%YAML:1.0` line, if any, removed or not);
+/// `source` names it in error messages.
+CameraCalibration parseCalibrationYaml(const std::string& text, const std::string& source);
+
 struct UndistortOptions {
   int out_width = 0;   ///< 0: same as the input
   int out_height = 0;
   /// 0: keep only valid pixels (crop), 1: keep all input pixels (black borders); as OpenCV's alpha.
   double alpha = 0.0;
+
+  template <class V>
+  void visit(V& v) { v("out_width", out_width); v("out_height", out_height); v("alpha", alpha); }
+  void check() const;
 };
+
+/// A camera.txt as DSO / TUM monoVO write it: line 1 the model ("fx fy cx cy w" = FOV,
+/// "fx fy cx cy 0" = pinhole, 8 numbers = RadTan, or prefixed "FOV|Pinhole|RadTan|EquiDistant|
+/// KannalaBrandt ..."; intrinsics below 1 are relative to the image size), line 2 "width height",
+/// line 3 "crop|full|none" or a relative output K "fx fy cx cy 0", line 4 "out_width out_height".
+struct DsoCameraFile {
+  CameraCalibration calib;
+  UndistortOptions undistort;  ///< output size (line 4) and alpha (crop 0 / full 1)
+};
+DsoCameraFile readDsoCameraTxt(const std::string& path);
 
 /// Precomputes the remap once; undistort() is then one cv::remap per image.
 class Undistorter {
@@ -71,8 +89,12 @@ class Undistorter {
   /// Undistorts an 8-bit or float grey image of the input size. Returns the same type.
   cv::Mat undistort(const cv::Mat& distorted) const;
   bool isIdentity() const { return identity_; }
+  const CameraCalibration& input() const { return in_; }
+  /// Distorted input pixel that output pixel (u, v) samples (what the remap uses).
+  Vec2 sourcePixel(const Vec2& uv_out) const { return in_.projectDistorted(out_.unproject(uv_out)); }
 
  private:
+  CameraCalibration in_;
   PinholeCamera out_;
   cv::Mat map_x_, map_y_;
   bool identity_ = true;

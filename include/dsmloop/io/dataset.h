@@ -7,6 +7,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -62,6 +63,12 @@ class Dataset {
   virtual std::optional<Trajectory> groundTruth() const { return std::nullopt; }
   virtual std::string format() const = 0;
   virtual std::string path() const = 0;
+  /// Undistortion the dataset asks for (TUM monoVO camera.txt: output size, crop/full); default {}.
+  virtual UndistortOptions undistortOptions() const { return {}; }
+  /// File the ground truth comes from ("" when there is none).
+  virtual std::string groundTruthSource() const { return ""; }
+  /// Index of play-order frame i in the dataset's original order (before cuts and reversing).
+  virtual size_t originalIndex(size_t i) const { return i; }
 
  private:
   PhotometricCalibration no_photometric_;

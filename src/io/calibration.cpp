@@ -1,0 +1,266 @@
+// Reading camera calibrations: EuRoC/Kalibr-style YAML and DSO / TUM monoVO camera.txt.
+#include <yaml-cpp/yaml.h>
+
+#include <cctype>
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <sstream>
+
+#include "dsmloop/io/camera.h"
+#include "dsmloop/util/error.h"
+
+namespace dsmloop {
+
+namespace {
+std::string readTextFile(const std::string& path) {
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw InputError(path, "cannot open file");
+  std::ostringstream ss;
+  ss << f.rdbuf();
+  if (f.bad()) throw InputError(path, "cannot read file");
+  return ss.str();
+}
+
+double toDouble(const YAML::Node& n, const std::string& source, const std::string& key) {
+  if (!n.IsScalar()) throw InputError(source, "'" + key + "' must be a number");
+  const std::string s = n.Scalar();
+  double v = 0;
+  try {
+    v = n.as<double>();
+  } catch (const YAML::Exception&) {
+    throw InputError(source, "'" + key + "' is not a number ('" + s + "')");
+  }
+  if (!std::isfinite(v)) throw InputError(source, "'" + key + "' is not finite ('" + s + "')");
+  return v;
+}
+
+std::vector<double> toVector(const YAML::Node& n, const std::string& source, const std::string& key) {
+  if (!n.IsSequence()) throw InputError(source, "'" + key + "' must be a list of numbers");
+  std::vector<double> out;
+  for (size_t i = 0; i < n.size(); ++i) out.push_back(toDouble(n[i], source, key + "[" + std::to_string(i) + "]"));
+  return out;
+}
+
+std::vector<double> matrixData(const YAML::Node& n, const std::string& source, const std::string& key) {
+  // Either {rows, cols, data: [...]} (EuRoC / OpenCV) or a flat list or a list of rows.
+  std::vector<double> data;
+  if (n.IsMap()) {
+    if (!n["data"]) throw InputError(source, "'" + key + "' has no 'data'");
+    data = toVector(n["data"], source, key + ".data");
+    if (n["rows"] && n["cols"]) {
+      const double r = toDouble(n["rows"], source, key + ".rows"), c = toDouble(n["cols"], source, key + ".cols");
+      if (r * c != static_cast<double>(data.size()))
+        throw InputError(source, "'" + key + "': rows*cols does not match the data size");
+    }
+  } else if (n.IsSequence() && n.size() > 0 && n[0].IsSequence()) {
+    for (size_t i = 0; i < n.size(); ++i) {
+      const auto row = toVector(n[i], source, key);
+      data.insert(data.end(), row.begin(), row.end());
+    }
+  } else {
+    data = toVector(n, source, key);
+  }
+  return data;
+}
+}  // namespace
+
+CameraCalibration parseCalibrationYaml(const std::string& text_in, const std::string& source) {
+  // OpenCV writes a "%YAML:1.0" directive that yaml-cpp rejects: drop any such directive line.
+  std::string text;
+  {
+    std::istringstream is(text_in);
+    std::string line;
+    while (std::getline(is, line)) {
+      if (line.rfind("%YAML", 0) == 0) continue;
+      if (line.rfind("---", 0) == 0 && text.find_first_not_of(" \t\r\n") == std::string::npos) continue;
+      text += line;
+      text += '\n';
+    }
+  }
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw InputError(source, "invalid YAML: " + std::string(e.what()));
+  }
+  if (!root.IsMap()) throw InputError(source, "expected a YAML mapping with camera calibration keys");
+
+  CameraCalibration c;
+  c.source = source;
+  if (!root["resolution"]) throw InputError(source, "missing key 'resolution' ([width, height])");
+  if (!root["intrinsics"]) throw InputError(source, "missing key 'intrinsics' ([fx, fy, cx, cy])");
+  const auto res = toVector(root["resolution"], source, "resolution");
+  if (res.size() != 2) throw InputError(source, "'resolution' must have 2 values (width, height)");
+  if (res[0] != std::floor(res[0]) || res[1] != std::floor(res[1]))
+    throw InputError(source, "'resolution' must be whole numbers");
+  c.width = static_cast<int>(res[0]);
+  c.height = static_cast<int>(res[1]);
+  const auto k = toVector(root["intrinsics"], source, "intrinsics");
+  if (k.size() != 4) throw InputError(source, "'intrinsics' must have 4 values (fx, fy, cx, cy), got " + std::to_string(k.size()));
+  c.fx = k[0], c.fy = k[1], c.cx = k[2], c.cy = k[3];
+
+  std::string camera_model = "pinhole";
+  if (root["camera_model"]) camera_model = root["camera_model"].as<std::string>();
+  if (root["distortion_coefficients"]) {
+    const YAML::Node& d = root["distortion_coefficients"];
+    c.distortion = d.IsMap() ? matrixData(d, source, "distortion_coefficients")
+                             : toVector(d, source, "distortion_coefficients");
+  }
+  try {
+    if (root["distortion_model"]) {
+      c.model = parseDistortionModel(root["distortion_model"].as<std::string>());
+    } else if (camera_model == "fisheye" || camera_model == "equidistant") {
+      c.model = DistortionModel::Equidistant;
+    } else if (camera_model == "fov" || camera_model == "atan") {
+      c.model = DistortionModel::Fov;
+    } else if (camera_model == "pinhole") {
+      c.model = c.distortion.empty() ? DistortionModel::None : DistortionModel::RadTan;
+    } else {
+      throw InputError("unknown camera_model '" + camera_model + "' (expected pinhole, fisheye or fov)");
+    }
+  } catch (const InputError& e) {
+    throw InputError(source, e.what());
+  }
+  if (camera_model != "pinhole" && camera_model != "fisheye" && camera_model != "equidistant" &&
+      camera_model != "fov" && camera_model != "atan")
+    throw InputError(source, "unknown camera_model '" + camera_model + "' (expected pinhole, fisheye or fov)");
+
+  if (root["T_BS"]) {
+    const auto t = matrixData(root["T_BS"], source, "T_BS");
+    if (t.size() != 16 && t.size() != 12) throw InputError(source, "'T_BS' must be a 4x4 (or 3x4) matrix");
+    Mat4 T = Mat4::Identity();
+    for (int r = 0; r < static_cast<int>(t.size()) / 4; ++r)
+      for (int col = 0; col < 4; ++col) T(r, col) = t[r * 4 + col];
+    const Mat3 R = T.block<3, 3>(0, 0);
+    if ((R.transpose() * R - Mat3::Identity()).norm() > 1e-3 || R.determinant() < 0)
+      throw InputError(source, "'T_BS' rotation is not a rotation matrix");
+    c.T_body_cam = SE3(T);
+  }
+  if (root["rate_hz"]) c.rate_hz = toDouble(root["rate_hz"], source, "rate_hz");
+  c.check();
+  return c;
+}
+
+CameraCalibration readCalibrationYaml(const std::string& path) {
+  return parseCalibrationYaml(readTextFile(path), path);
+}
+
+// ---------------------------------------------------------------------------------------------
+// DSO camera.txt
+
+namespace {
+bool parseNumbers(const std::string& s, std::vector<double>& out) {
+  std::istringstream is(s);
+  out.clear();
+  std::string tok;
+  while (is >> tok) {
+    char* end = nullptr;
+    const double v = std::strtod(tok.c_str(), &end);
+    if (end == tok.c_str() || *end != '\0') return false;
+    out.push_back(v);
+  }
+  return true;
+}
+
+std::string trim(const std::string& s) {
+  const auto b = s.find_first_not_of(" \t\r\n");
+  if (b == std::string::npos) return "";
+  const auto e = s.find_last_not_of(" \t\r\n");
+  return s.substr(b, e - b + 1);
+}
+}  // namespace
+
+DsoCameraFile readDsoCameraTxt(const std::string& path) {
+  std::istringstream is(readTextFile(path));
+  std::string l1, l2, l3, l4;
+  std::getline(is, l1);
+  std::getline(is, l2);
+  std::getline(is, l3);
+  std::getline(is, l4);
+  l1 = trim(l1), l2 = trim(l2), l3 = trim(l3), l4 = trim(l4);
+  if (l1.empty()) throw InputError(path, "empty camera file");
+
+  DsoCameraFile f;
+  CameraCalibration& c = f.calib;
+  c.source = path;
+  std::string prefix;
+  std::string rest = l1;
+  if (!l1.empty() && std::isalpha(static_cast<unsigned char>(l1[0]))) {
+    const auto sp = l1.find_first_of(" \t");
+    prefix = l1.substr(0, sp);
+    rest = sp == std::string::npos ? "" : l1.substr(sp + 1);
+  }
+  std::vector<double> p;
+  if (!parseNumbers(rest, p)) throw InputError(path, "line 1: expected numbers: '" + l1 + "'");
+  auto need = [&](size_t n) {
+    if (p.size() != n)
+      throw InputError(path, "line 1: " + (prefix.empty() ? std::string("model") : prefix) + " needs " +
+                                 std::to_string(n) + " numbers, got " + std::to_string(p.size()));
+  };
+  if (prefix.empty()) {
+    if (p.size() == 8) {
+      c.model = DistortionModel::RadTan;
+    } else if (p.size() == 5) {
+      c.model = p[4] == 0 ? DistortionModel::None : DistortionModel::Fov;
+    } else {
+      throw InputError(path, "line 1: expected 5 (FOV/pinhole) or 8 (RadTan) numbers, got " + std::to_string(p.size()));
+    }
+  } else if (prefix == "FOV") {
+    need(5);
+    c.model = DistortionModel::Fov;
+  } else if (prefix == "Pinhole") {
+    need(5);
+    c.model = DistortionModel::None;
+  } else if (prefix == "RadTan" || prefix == "OpenCV") {
+    need(8);
+    c.model = DistortionModel::RadTan;
+  } else if (prefix == "EquiDistant" || prefix == "KannalaBrandt") {
+    need(8);
+    c.model = DistortionModel::Equidistant;
+  } else {
+    throw InputError(path, "line 1: unknown camera model '" + prefix + "'");
+  }
+  std::vector<double> wh;
+  if (!parseNumbers(l2, wh) || wh.size() != 2) throw InputError(path, "line 2: expected 'width height'");
+  c.width = static_cast<int>(wh[0]);
+  c.height = static_cast<int>(wh[1]);
+  if (c.width <= 0 || c.height <= 0 || wh[0] != c.width || wh[1] != c.height)
+    throw InputError(path, "line 2: bad image size '" + l2 + "'");
+  c.fx = p[0], c.fy = p[1], c.cx = p[2], c.cy = p[3];
+  // DSO's relative format: intrinsics as fractions of the image size, pixel (0,0) covering
+  // [0,1]^2 -> shift by -0.5 to our pixel-centre convention.
+  if (c.cx < 1 && c.cy < 1) {
+    c.fx *= c.width;
+    c.fy *= c.height;
+    c.cx = c.cx * c.width - 0.5;
+    c.cy = c.cy * c.height - 0.5;
+  }
+  if (c.model == DistortionModel::Fov) c.distortion = {p[4]};
+  if (c.model == DistortionModel::RadTan || c.model == DistortionModel::Equidistant)
+    c.distortion = {p[4], p[5], p[6], p[7]};
+  c.check();
+
+  if (l3 == "crop" || l3.empty()) {
+    f.undistort.alpha = 0;
+  } else if (l3 == "full") {
+    f.undistort.alpha = 1;
+  } else if (l3 == "none") {
+    f.undistort.alpha = 0;
+  } else {
+    std::vector<double> o;
+    if (!parseNumbers(l3, o) || o.size() != 5) throw InputError(path, "line 3: expected crop, full, none or 5 numbers");
+    // An explicit output K is approximated by the crop rectangle (documented).
+    f.undistort.alpha = 0;
+  }
+  if (!l4.empty()) {
+    std::vector<double> o;
+    if (!parseNumbers(l4, o) || o.size() != 2 || o[0] <= 0 || o[1] <= 0)
+      throw InputError(path, "line 4: expected 'out_width out_height'");
+    f.undistort.out_width = static_cast<int>(o[0]);
+    f.undistort.out_height = static_cast<int>(o[1]);
+  }
+  return f;
+}
+
+}  // namespace dsmloop
