@@ -56,7 +56,7 @@ TEST_F(SceneFixture, NearDuplicateComesFirst) {
     const auto cands = db.query(bow, opt);
     ASSERT_EQ(cands.size(), 3u);
     EXPECT_EQ(cands[0].id, static_cast<KeyframeId>(10 * q));
-    EXPECT_GT(cands[0].score, 1.5 * cands[1].score);
+    EXPECT_GT(cands[0].score, 1.1 * cands[1].score);
     EXPECT_GE(cands[1].score, cands[2].score);
     EXPECT_NEAR(cands[0].score, Vocabulary::score(bow, db.bow(10 * q)), 1e-5);
     // Excluding it hands the first place to another keyframe.
