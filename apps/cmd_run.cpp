@@ -1,0 +1,63 @@
+// dsmloop run DATASET: tracks every frame, builds the map, writes the results into --out.
+#include <spdlog/spdlog.h>
+
+#include <cstdio>
+
+#include "commands.h"
+#include "dsmloop/system/runner.h"
+#include "dsmloop/util/options_io.h"
+
+namespace {
+struct RunArgs {
+  std::string dataset, out = "out", config, format, calib, corners;
+  int camera = 0, start = 0, end = -1, max_frames = -1, seed = -1;
+  bool reverse = false, realtime = false, print_config = false, no_progress = false;
+};
+
+const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, int& exit_code) {
+  auto args = std::make_shared<RunArgs>();
+  CLI::App* cmd = root.add_subcommand("run", "Run the SLAM system on a dataset and write trajectory, keyframes, map and run.json");
+  cmd->add_option("dataset", args->dataset, "Dataset folder (EuRoC/ASL, TUM monoVO, TUM RGB-D, KITTI, image folder) or video file");
+  cmd->add_option("--out", args->out, "Output folder")->capture_default_str();
+  cmd->add_option("--camera", args->camera, "Camera 0 (left) or 1 (right)")->check(CLI::Range(0, 1));
+  cmd->add_flag("--reverse", args->reverse, "Play the sequence backwards");
+  cmd->add_option("--start", args->start, "First frame index");
+  cmd->add_option("--end", args->end, "One past the last frame index");
+  cmd->add_option("--max-frames", args->max_frames, "Process at most N frames");
+  cmd->add_option("--format", args->format, "Force the dataset format (euroc|tumvo|tumrgbd|kitti|folder|video)");
+  cmd->add_option("--calib", args->calib, "Calibration YAML for image folders and videos");
+  cmd->add_option("--config", args->config, "YAML configuration file (see --print-config)");
+  cmd->add_option("--seed", args->seed, "Random seed");
+  cmd->add_option("--corners", args->corners, "FAST corners in the point selection: on|off")->check(CLI::IsMember({"on", "off"}));
+  cmd->add_flag("--realtime", args->realtime, "Feed frames at the sequence's rate, dropping frames that arrive while busy");
+  cmd->add_flag("--print-config", args->print_config, "Print the configuration and exit");
+  cmd->add_flag("--no-progress", args->no_progress, "No progress line");
+  cmd->callback([args, &exit_code]() {
+    dsmloop::RunConfig cfg;
+    if (!args->config.empty()) dsmloop::loadOptionsFile(args->config, cfg);
+    if (!args->format.empty()) cfg.dataset.format = args->format;
+    if (!args->calib.empty()) cfg.dataset.calib = args->calib;
+    cfg.dataset.camera = args->camera;
+    cfg.dataset.reverse = cfg.dataset.reverse || args->reverse;
+    if (args->start != 0) cfg.dataset.start = args->start;
+    if (args->end != -1) cfg.dataset.end = args->end;
+    if (args->max_frames != -1) cfg.dataset.max_frames = args->max_frames;
+    if (args->seed >= 0) cfg.system.seed = args->seed;
+    if (!args->corners.empty()) cfg.system.corners = args->corners == "on";
+    cfg.realtime = cfg.realtime || args->realtime;
+    cfg.check();
+    if (args->print_config) {
+      std::printf("%s", dsmloop::jsonToYaml(dsmloop::optionsToJson(cfg)).c_str());
+      exit_code = 0;
+      return;
+    }
+    if (args->dataset.empty()) throw dsmloop::InputError("run: a DATASET argument is required");
+    const dsmloop::RunSummary s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress);
+    std::printf("frames %zu, tracked %zu, keyframes %zu, points %zu, lost %d, skipped %d, %.1f frames/s\n", s.frames,
+                s.frames_tracked, s.keyframes, s.points, s.lost, s.skipped, s.fps);
+    if (s.has_ape) std::printf("APE (Sim3-aligned) against the dataset's ground truth: rmse %.4f m over %zu poses\n", s.ape_rmse, s.ape_n);
+    std::printf("results in %s\n", s.out_dir.c_str());
+    exit_code = 0;
+  });
+});
+}  // namespace

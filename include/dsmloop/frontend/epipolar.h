@@ -1,0 +1,39 @@
+#pragma once
+// Depth search of a candidate point along its epipolar line in another image (DSO's "trace"):
+// discrete search over the inverse-depth interval with the 8-pixel pattern, then a 1-D
+// Gauss-Newton refinement; returns the new inverse-depth interval.
+#include "dsmloop/geometry/se3.h"
+#include "dsmloop/image/pyramid.h"
+#include "dsmloop/io/camera.h"
+#include "dsmloop/mapping/map.h"
+
+namespace dsmloop {
+
+struct EpipolarOptions {
+  double max_residual = 14.0;   ///< per-pixel RMS residual a match may have (grey levels)
+  double min_quality = 2.0;     ///< second-best / best energy ratio to accept a match
+  double pixel_error = 1.0;     ///< assumed localisation error along the line (px)
+  double max_search_px = 120.0; ///< longest line segment searched (px)
+  double idepth_max = 10.0;     ///< upper end of an unbounded interval (1 / nearest depth)
+};
+
+enum class EpipolarStatus { Good, OutOfImage, Skipped, BadMatch, NoBaseline };
+
+struct EpipolarResult {
+  EpipolarStatus status = EpipolarStatus::Skipped;
+  float idepth = 0, idepth_min = 0, idepth_max = 0;
+  float u = 0, v = 0;       ///< matched pixel in the target
+  float quality = 0;
+  float energy = 0;         ///< RMS residual of the match
+  float length_px = 0;      ///< length of the searched segment
+};
+
+/// Searches `cand` (hosted in an image with camera `cam`) in `target`, given T_target_host and
+/// the affine brightness transfer I_t ~ alpha * I_h + beta.
+EpipolarResult searchEpipolar(const CandidatePoint& cand, const PinholeCamera& cam, const PyramidLevel& target,
+                              const SE3& T_target_host, float alpha, float beta, const EpipolarOptions& options);
+
+/// Fills the pattern intensities and gradient weights of a candidate from its host image.
+void initCandidate(CandidatePoint& c, const PyramidLevel& host, float u, float v);
+
+}  // namespace dsmloop

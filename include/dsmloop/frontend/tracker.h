@@ -1,0 +1,89 @@
+#pragma once
+// Frame tracking: coarse-to-fine direct image alignment (SE3 + affine brightness) of a frame
+// against the reference keyframe's projected inverse-depth map.
+#include <vector>
+
+#include "dsmloop/geometry/se3.h"
+#include "dsmloop/image/pyramid.h"
+#include "dsmloop/io/camera.h"
+#include "dsmloop/mapping/map.h"
+#include "dsmloop/util/options.h"
+
+namespace dsmloop {
+
+struct TrackerOptions {
+  int levels = 5;                 ///< pyramid levels used (coarsest first)
+  int max_iterations = 8;         ///< Gauss-Newton iterations per level
+  double huber_px = 9.0;          ///< Huber threshold on the photometric residual (grey levels)
+  double cutoff = 30.0;           ///< residuals above this (at level 0) count as outliers
+  double lost_rmse = 25.0;        ///< tracking is lost when the final RMSE exceeds this
+  double min_inlier_ratio = 0.3;  ///< ... or when fewer inliers than this share remain
+  int max_points = 6000;          ///< reference points used (evenly subsampled above this)
+  double affine_prior = 0.0;      ///< weight of the prior pulling (a, b) to zero (0 = none)
+
+  template <class V>
+  void visit(V& v) {
+    v("levels", levels); v("max_iterations", max_iterations); v("huber_px", huber_px);
+    v("cutoff", cutoff); v("lost_rmse", lost_rmse); v("min_inlier_ratio", min_inlier_ratio);
+    v("max_points", max_points); v("affine_prior", affine_prior);
+  }
+  void check() const {
+    requireOption(levels >= 1 && levels <= 8, "tracker.levels", "must be in [1, 8]");
+    requireOption(max_iterations >= 1, "tracker.max_iterations", "must be >= 1");
+    requireOption(huber_px > 0, "tracker.huber_px", "must be > 0");
+    requireOption(cutoff > 0, "tracker.cutoff", "must be > 0");
+    requireOption(lost_rmse > 0, "tracker.lost_rmse", "must be > 0");
+    requireOption(min_inlier_ratio >= 0 && min_inlier_ratio <= 1, "tracker.min_inlier_ratio", "must be in [0, 1]");
+    requireOption(max_points >= 50, "tracker.max_points", "must be >= 50");
+    requireOption(affine_prior >= 0, "tracker.affine_prior", "must be >= 0");
+  }
+};
+
+/// A point of the reference depth map: pixel in the reference keyframe and its inverse depth.
+struct ReferencePoint {
+  float u, v, idepth;
+};
+
+struct TrackResult {
+  bool ok = false;
+  SE3 T_cur_ref;
+  double a = 0, b = 0;    ///< relative affine brightness: I_cur ~ exp(a) * I_ref + b
+  double rmse = 0;        ///< RMSE of the inlier residuals at level 0
+  double inlier_ratio = 0;
+  int points = 0;
+  double flow_t = 0;      ///< RMS optical flow caused by translation only (px)
+  double flow_rt = 0;     ///< RMS optical flow caused by rotation and translation (px)
+};
+
+class Tracker {
+ public:
+  Tracker(const PinholeCamera& camera, const TrackerOptions& options);
+
+  /// Sets the reference keyframe image and its depth map (points at level 0).
+  void setReference(const ImagePyramid* ref, const std::vector<ReferencePoint>& points);
+  bool hasReference() const { return ref_ != nullptr; }
+  size_t referencePoints() const { return levels_.empty() ? 0 : levels_[0].size(); }
+
+  /// Aligns `cur` starting from T_cur_ref and (a, b). Always returns the best estimate;
+  /// result.ok is false when the alignment is judged lost.
+  TrackResult track(const ImagePyramid& cur, const SE3& T_cur_ref_init, double a_init, double b_init) const;
+
+  /// RMSE at the coarsest level for a pose hypothesis without optimising (for ranking hypotheses).
+  double coarseCost(const ImagePyramid& cur, const SE3& T_cur_ref, double a, double b) const;
+
+ private:
+  struct LevelPoint {
+    float u, v, idepth, ref_i;
+    Eigen::Vector3f ray;  // (u - cx) / fx, (v - cy) / fy, 1 at this level
+  };
+  double evaluate(const ImagePyramid& cur, int level, const SE3& T, double a, double b, double huber,
+                  double cutoff, Eigen::Matrix<double, 8, 8>* H, Eigen::Matrix<double, 8, 1>* g,
+                  int* n_in, int* n_total, double* sum_sq_in) const;
+
+  std::vector<PinholeCamera> cams_;
+  TrackerOptions options_;
+  const ImagePyramid* ref_ = nullptr;
+  std::vector<std::vector<LevelPoint>> levels_;
+};
+
+}  // namespace dsmloop

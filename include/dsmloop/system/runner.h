@@ -1,0 +1,44 @@
+#pragma once
+// Runs the System over a dataset and writes the results: trajectory.txt (TUM, one pose per
+// tracked frame, the dataset's timestamps), keyframes.txt, map.ply, run.json and config.yaml.
+#include <nlohmann/json_fwd.hpp>
+#include <string>
+
+#include "dsmloop/io/dataset.h"
+#include "dsmloop/system/system.h"
+
+namespace dsmloop {
+
+struct RunConfig {
+  DatasetOptions dataset;
+  SystemOptions system;
+  bool realtime = false;  ///< feed frames at the sequence's rate; frames that arrive while busy are dropped
+  int queue_capacity = 8; ///< frames decoded ahead
+
+  template <class V>
+  void visit(V& v) {
+    v("dataset", dataset); v("system", system); v("realtime", realtime); v("queue_capacity", queue_capacity);
+  }
+  void check() const {
+    dataset.check();
+    system.check();
+    requireOption(queue_capacity >= 1, "queue_capacity", "must be >= 1");
+  }
+};
+
+struct RunSummary {
+  size_t frames = 0, frames_tracked = 0, keyframes = 0, points = 0;
+  int lost = 0, skipped = 0, dropped = 0;
+  double wall_s = 0, fps = 0;
+  bool has_ape = false;
+  double ape_rmse = 0;   ///< against the dataset's ground truth (Sim(3) aligned), when it has one
+  size_t ape_n = 0;
+  std::string out_dir;
+};
+
+/// Runs on the dataset at `path` and writes into `out_dir` (created). Throws InputError on bad
+/// input. Shows a progress line when stdout is a terminal and `progress` is true.
+RunSummary runDataset(const std::string& path, const RunConfig& config, const std::string& out_dir,
+                      bool progress = true);
+
+}  // namespace dsmloop

@@ -1,0 +1,139 @@
+#pragma once
+// System: the whole odometry/mapping pipeline behind one entry point. Frames go in in play
+// order; poses, keyframes and map points come out. Tracking runs on every frame; a keyframe
+// triggers candidate depth search, point activation and windowed photometric bundle adjustment.
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "dsmloop/frontend/epipolar.h"
+#include "dsmloop/frontend/initializer.h"
+#include "dsmloop/frontend/point_selector.h"
+#include "dsmloop/frontend/tracker.h"
+#include "dsmloop/mapping/map.h"
+#include "dsmloop/mapping/photometric_ba.h"
+#include "dsmloop/place/corners.h"
+#include "dsmloop/util/timer.h"
+
+namespace dsmloop {
+
+struct KeyframeOptions {
+  double flow_t_weight = 0.04 * 1120;   ///< weight of translational flow / (w + h)
+  double flow_rt_weight = 0.02 * 1120;  ///< weight of rotational+translational flow / (w + h)
+  double affine_weight = 2.0;           ///< weight of |relative a|
+  double rmse_growth = 2.0;             ///< new keyframe when the RMSE exceeds this x the first one
+  double max_interval_s = 2.0;          ///< new keyframe at least this often
+
+  template <class V>
+  void visit(V& v) {
+    v("flow_t_weight", flow_t_weight); v("flow_rt_weight", flow_rt_weight); v("affine_weight", affine_weight);
+    v("rmse_growth", rmse_growth); v("max_interval_s", max_interval_s);
+  }
+  void check() const {
+    requireOption(flow_t_weight >= 0 && flow_rt_weight >= 0 && affine_weight >= 0, "keyframe weights", "must be >= 0");
+    requireOption(rmse_growth > 1, "keyframe.rmse_growth", "must be > 1");
+    requireOption(max_interval_s > 0, "keyframe.max_interval_s", "must be > 0");
+  }
+};
+
+struct SystemOptions {
+  TrackerOptions tracker;
+  PointSelectorOptions selector;
+  BundleAdjustmentOptions ba;
+  InitializerOptions init;
+  KeyframeOptions keyframe;
+  int window_size = 7;              ///< keyframes in the temporal window
+  int active_points = 2500;         ///< active points wanted in the window
+  double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
+  bool corners = true;              ///< FAST corners in the point selection
+  CornerOptions corner;             ///< (corner.cell_px is set to the selection grid)
+  int seed = 42;
+
+  template <class V>
+  void visit(V& v) {
+    v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe);
+    v("window_size", window_size); v("active_points", active_points);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("corners", corners); v("corner", corner); v("seed", seed);
+  }
+  void check() const {
+    tracker.check(); selector.check(); corner.check(); ba.check(); init.check(); keyframe.check();
+    requireOption(window_size >= 2 && window_size <= 30, "window_size", "must be in [2, 30]");
+    requireOption(active_points >= 100, "active_points", "must be >= 100");
+    requireOption(activate_max_rel_interval > 0, "activate_max_rel_interval", "must be > 0");
+  }
+};
+
+struct FrameRecord {
+  size_t index = 0;
+  int64_t t_ns = 0;
+  bool tracked = false;
+  int ref_kf = -1;      ///< keyframe the pose is relative to
+  SE3 T_ref_cam;        ///< pose relative to that keyframe (updated keyframes move the frame)
+  double rmse = 0;
+};
+
+struct SystemStats {
+  int frames = 0, frames_tracked = 0, lost = 0, initialisations = 0, skipped = 0;
+};
+
+class System {
+ public:
+  System(const PinholeCamera& camera, const SystemOptions& options);
+  ~System();
+
+  /// Processes one undistorted grey frame (CV_8U). exposure_ms <= 0 when unknown.
+  void addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms = 0.0);
+  /// Call for a frame that could not be read (counted, not tracked).
+  void skipFrame(size_t index, int64_t t_ns);
+
+  const Map& map() const { return map_; }
+  const std::vector<FrameRecord>& frames() const { return frames_; }
+  /// World pose of a frame record (through its keyframe's current pose).
+  std::optional<SE3> framePose(const FrameRecord& f) const;
+  const SystemStats& stats() const { return stats_; }
+  const StageTimings& timings() const { return timings_; }
+  bool initialised() const { return state_ == State::Tracking; }
+
+ private:
+  enum class State { Initialising, Tracking };
+  struct Pending {
+    size_t index;
+    int64_t t_ns;
+    cv::Mat image;
+    double exposure;
+  };
+  void initialise(const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
+  bool bootstrap(const InitResult& init);
+  void track(const ImagePyramid& pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
+  Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
+                           const SE3& T_world_cam, const AffineLight& light);
+  void selectCandidates(Keyframe& kf, const cv::Mat& image);
+  void traceAndActivate(Keyframe& target);
+  void optimiseWindow();
+  void setTrackingReference(Keyframe& ref);
+  std::vector<Keyframe*> window();
+
+  PinholeCamera cam_;
+  SystemOptions options_;
+  Map map_;
+  std::unique_ptr<Tracker> tracker_;
+  std::unique_ptr<Initializer> initializer_;
+  State state_ = State::Initialising;
+  std::vector<Pending> pending_;
+  std::vector<FrameRecord> frames_;
+  SystemStats stats_;
+  StageTimings timings_;
+  int segment_ = 0;
+  int ref_kf_ = -1;
+  double first_rmse_ = 0;
+  SE3 T_last_ref_, T_prev_ref_;  ///< last two frames relative to the reference keyframe
+  bool have_motion_ = false;
+  double last_a_ = 0, last_b_ = 0;
+  std::optional<SE3> anchor_T_world_cam_;  ///< where a new segment starts (last good pose)
+  int cell_size_ = 0;
+};
+
+}  // namespace dsmloop

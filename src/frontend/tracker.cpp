@@ -1,0 +1,222 @@
+#include "dsmloop/frontend/tracker.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+namespace dsmloop {
+
+Tracker::Tracker(const PinholeCamera& camera, const TrackerOptions& options) : options_(options) {
+  options_.check();
+  for (int l = 0; l < options_.levels; ++l) cams_.push_back(camera.scaled(l));
+}
+
+void Tracker::setReference(const ImagePyramid* ref, const std::vector<ReferencePoint>& points) {
+  ref_ = ref;
+  levels_.assign(static_cast<size_t>(std::min(options_.levels, ref->levels())), {});
+  // Level 0: the points themselves (evenly subsampled above max_points).
+  std::vector<ReferencePoint> pts = points;
+  if (static_cast<int>(pts.size()) > options_.max_points) {
+    const double step = static_cast<double>(pts.size()) / options_.max_points;
+    std::vector<ReferencePoint> sub;
+    sub.reserve(static_cast<size_t>(options_.max_points));
+    for (int i = 0; i < options_.max_points; ++i) sub.push_back(pts[static_cast<size_t>(i * step)]);
+    pts.swap(sub);
+  }
+  for (size_t l = 0; l < levels_.size(); ++l) {
+    const PinholeCamera& c = cams_[l];
+    const PyramidLevel& L = ref->level(static_cast<int>(l));
+    const float s = 1.0f / static_cast<float>(1 << l);
+    // Bin points into pixels of this level; average inverse depth per pixel.
+    std::map<int, std::pair<double, int>> bins;
+    for (const ReferencePoint& p : pts) {
+      const float ul = (p.u + 0.5f) * s - 0.5f, vl = (p.v + 0.5f) * s - 0.5f;
+      const int iu = static_cast<int>(std::lround(ul)), iv = static_cast<int>(std::lround(vl));
+      if (iu < 2 || iv < 2 || iu >= L.width - 2 || iv >= L.height - 2) continue;
+      auto& b = bins[iv * L.width + iu];
+      b.first += p.idepth;
+      b.second += 1;
+    }
+    std::vector<LevelPoint>& out = levels_[l];
+    out.reserve(bins.size());
+    for (const auto& [key, b] : bins) {
+      LevelPoint lp;
+      lp.u = static_cast<float>(key % L.width);
+      lp.v = static_cast<float>(key / L.width);
+      lp.idepth = static_cast<float>(b.first / b.second);
+      lp.ref_i = L.intensity(static_cast<int>(lp.u), static_cast<int>(lp.v));
+      lp.ray = Eigen::Vector3f(static_cast<float>((lp.u - c.cx) / c.fx), static_cast<float>((lp.v - c.cy) / c.fy), 1.f);
+      out.push_back(lp);
+    }
+  }
+}
+
+double Tracker::evaluate(const ImagePyramid& cur, int level, const SE3& T, double a, double b, double huber,
+                         double cutoff, Eigen::Matrix<double, 8, 8>* H, Eigen::Matrix<double, 8, 1>* g,
+                         int* n_in, int* n_total, double* sum_sq_in) const {
+  const PinholeCamera& c = cams_[static_cast<size_t>(level)];
+  const PyramidLevel& L = cur.level(level);
+  const Eigen::Matrix3f R = T.rotation().cast<float>();
+  const Eigen::Vector3f t = T.translation().cast<float>();
+  const float ea = static_cast<float>(std::exp(a));
+  const float fb = static_cast<float>(b);
+  const float fx = static_cast<float>(c.fx), fy = static_cast<float>(c.fy);
+  const float cx = static_cast<float>(c.cx), cy = static_cast<float>(c.cy);
+  const float maxu = static_cast<float>(L.width) - 2.1f, maxv = static_cast<float>(L.height) - 2.1f;
+  // Accumulate in float blocks for speed, flush into double every 256 points.
+  Eigen::Matrix<float, 8, 8> Hf = Eigen::Matrix<float, 8, 8>::Zero();
+  Eigen::Matrix<float, 8, 1> gf = Eigen::Matrix<float, 8, 1>::Zero();
+  if (H) H->setZero();
+  if (g) g->setZero();
+  double energy = 0;
+  int inl = 0, tot = 0, cnt = 0;
+  double ssq = 0;
+  for (const LevelPoint& p : levels_[static_cast<size_t>(level)]) {
+    const Eigen::Vector3f pt = R * p.ray + t * p.idepth;  // = idepth * p_cur
+    if (pt.z() <= 1e-6f) continue;
+    const float iz = 1.0f / pt.z();
+    const float u = fx * pt.x() * iz + cx, v = fy * pt.y() * iz + cy;
+    ++tot;
+    if (!(u > 1.1f && v > 1.1f && u < maxu && v < maxv)) {
+      energy += cutoff * cutoff;
+      continue;
+    }
+    const Eigen::Vector3f dI = interpolateDI(L.data(), u, v, L.width);
+    const float r = dI[0] - (ea * p.ref_i + fb);
+    const float ar = std::abs(r);
+    if (ar > cutoff) {
+      energy += cutoff * cutoff;
+      continue;
+    }
+    ++inl;
+    ssq += r * r;
+    const float w = ar < huber ? 1.0f : static_cast<float>(huber) / ar;
+    energy += ar < huber ? r * r : huber * (2 * ar - huber);
+    if (!H) continue;
+    // p_cur = pt / idepth; z_cur = pt.z / idepth. Left perturbation: d p_cur = [I, -[p_cur]x] delta.
+    const float X = pt.x() * iz, Y = pt.y() * iz;  // normalised coordinates
+    const float id_z = p.idepth * iz;             // 1 / z_cur
+    const float gx = dI[1] * fx, gy = dI[2] * fy;
+    Eigen::Matrix<float, 8, 1> J;
+    J[0] = gx * id_z;
+    J[1] = gy * id_z;
+    J[2] = -(gx * X + gy * Y) * id_z;
+    J[3] = -gx * X * Y - gy * (1 + Y * Y);
+    J[4] = gx * (1 + X * X) + gy * X * Y;
+    J[5] = -gx * Y + gy * X;
+    J[6] = -ea * p.ref_i;
+    J[7] = -1.0f;
+    Hf.noalias() += (w * J) * J.transpose();
+    gf.noalias() += (w * r) * J;
+    if (++cnt == 256) {
+      *H += Hf.cast<double>();
+      *g += gf.cast<double>();
+      Hf.setZero();
+      gf.setZero();
+      cnt = 0;
+    }
+  }
+  if (H) {
+    *H += Hf.cast<double>();
+    *g += gf.cast<double>();
+  }
+  if (n_in) *n_in = inl;
+  if (n_total) *n_total = tot;
+  if (sum_sq_in) *sum_sq_in = ssq;
+  return energy;
+}
+
+double Tracker::coarseCost(const ImagePyramid& cur, const SE3& T_cur_ref, double a, double b) const {
+  const int level = static_cast<int>(levels_.size()) - 1;
+  int n_in = 0, n_tot = 0;
+  double ssq = 0;
+  const double scale = 1.0;
+  evaluate(cur, level, T_cur_ref, a, b, options_.huber_px, options_.cutoff * scale, nullptr, nullptr, &n_in, &n_tot, &ssq);
+  if (n_tot == 0) return 1e9;
+  // Penalise lost points with the cutoff so that hypotheses that see less are not preferred.
+  return std::sqrt((ssq + (n_tot - n_in) * options_.cutoff * options_.cutoff) / n_tot);
+}
+
+TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, double a_init, double b_init) const {
+  TrackResult res;
+  res.T_cur_ref = T_cur_ref_init;
+  res.a = a_init;
+  res.b = b_init;
+  if (!ref_ || levels_.empty() || levels_[0].size() < 20) return res;
+  SE3 T = T_cur_ref_init;
+  double a = a_init, b = b_init;
+  for (int level = static_cast<int>(levels_.size()) - 1; level >= 0; --level) {
+    // Coarse levels tolerate larger residuals (blur, bigger motion in pixels of the finer levels).
+    const double cutoff = options_.cutoff * (level > 0 ? 1.5 : 1.0);
+    double lambda = 1e-3;
+    Eigen::Matrix<double, 8, 8> H;
+    Eigen::Matrix<double, 8, 1> g;
+    int n_in = 0, n_tot = 0;
+    double ssq = 0;
+    double E = evaluate(cur, level, T, a, b, options_.huber_px, cutoff, &H, &g, &n_in, &n_tot, &ssq);
+    for (int it = 0; it < options_.max_iterations; ++it) {
+      Eigen::Matrix<double, 8, 8> Hl = H;
+      for (int k = 0; k < 8; ++k) Hl(k, k) *= (1.0 + lambda);
+      if (options_.affine_prior > 0) {
+        Hl(6, 6) += options_.affine_prior * n_tot;
+        Hl(7, 7) += options_.affine_prior * n_tot * 1e-4;
+      }
+      Eigen::Matrix<double, 8, 1> gl = g;
+      if (options_.affine_prior > 0) {
+        gl[6] += options_.affine_prior * n_tot * a;
+        gl[7] += options_.affine_prior * n_tot * 1e-4 * b;
+      }
+      const Eigen::Matrix<double, 8, 1> delta = -Hl.ldlt().solve(gl);
+      if (!delta.allFinite()) break;
+      const SE3 T_new = SE3::exp(delta.head<6>()) * T;
+      const double a_new = a + delta[6], b_new = b + delta[7];
+      Eigen::Matrix<double, 8, 8> H_new;
+      Eigen::Matrix<double, 8, 1> g_new;
+      int ni = 0, nt = 0;
+      double sq = 0;
+      const double E_new = evaluate(cur, level, T_new, a_new, b_new, options_.huber_px, cutoff, &H_new, &g_new, &ni, &nt, &sq);
+      if (E_new < E) {
+        T = T_new; a = a_new; b = b_new;
+        H = H_new; g = g_new; E = E_new;
+        n_in = ni; n_tot = nt; ssq = sq;
+        lambda = std::max(lambda * 0.5, 1e-6);
+        if (delta.head<6>().norm() < 1e-5 && std::abs(delta[6]) < 1e-5) break;
+      } else {
+        lambda *= 4.0;
+        if (lambda > 1e4) break;
+      }
+    }
+    if (level == 0) {
+      res.rmse = n_in > 0 ? std::sqrt(ssq / n_in) : 1e9;
+      res.inlier_ratio = n_tot > 0 ? static_cast<double>(n_in) / n_tot : 0.0;
+      res.points = n_tot;
+    }
+  }
+  res.T_cur_ref = T;
+  res.a = a;
+  res.b = b;
+  res.ok = res.rmse < options_.lost_rmse && res.inlier_ratio >= options_.min_inlier_ratio && T.isFinite();
+  // Optical flow measures for the keyframe decision (level 0).
+  const PinholeCamera& c = cams_[0];
+  const Eigen::Matrix3d R = T.rotation();
+  const Vec3 t = T.translation();
+  double sum_t = 0, sum_rt = 0;
+  int n = 0;
+  for (const LevelPoint& p : levels_[0]) {
+    const Vec3 ray = p.ray.cast<double>();
+    const Vec3 pt_t = ray + t * p.idepth;
+    const Vec3 pt_rt = R * ray + t * p.idepth;
+    if (pt_t.z() <= 0 || pt_rt.z() <= 0) continue;
+    const Vec2 ut = c.project(pt_t), urt = c.project(pt_rt);
+    sum_t += (ut - Vec2(p.u, p.v)).squaredNorm();
+    sum_rt += (urt - Vec2(p.u, p.v)).squaredNorm();
+    ++n;
+  }
+  if (n > 0) {
+    res.flow_t = std::sqrt(sum_t / n);
+    res.flow_rt = std::sqrt(sum_rt / n);
+  }
+  return res;
+}
+
+}  // namespace dsmloop

@@ -1,0 +1,161 @@
+#include "dsmloop/system/runner.h"
+
+#include <spdlog/spdlog.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "dsmloop/eval/eval.h"
+#include "dsmloop/io/frame_stream.h"
+#include "dsmloop/io/trajectory.h"
+#include "dsmloop/util/options_io.h"
+#include "dsmloop/util/progress.h"
+#include "dsmloop/version.h"
+
+namespace dsmloop {
+
+namespace {
+void writePly(const std::string& path, const Map& map, const PinholeCamera& cam) {
+  std::ofstream out(path);
+  if (!out) throw InputError(path, "cannot write");
+  size_t n = 0;
+  for (size_t i = 0; i < map.size(); ++i) n += map.keyframe(i).points.size();
+  out << "ply\nformat ascii 1.0\nelement vertex " << n
+      << "\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+  for (size_t i = 0; i < map.size(); ++i) {
+    const Keyframe& k = map.keyframe(i);
+    for (const MapPoint& p : k.points) {
+      const Vec3 X = k.T_world_cam * (cam.unproject(Vec2(p.u, p.v)) / p.idepth);
+      const int g = std::clamp(static_cast<int>(p.intensity[4]), 0, 255);
+      out << static_cast<float>(X.x()) << ' ' << static_cast<float>(X.y()) << ' ' << static_cast<float>(X.z()) << ' '
+          << g << ' ' << g << ' ' << g << '\n';
+    }
+  }
+}
+}  // namespace
+
+RunSummary runDataset(const std::string& path, const RunConfig& config, const std::string& out_dir, bool progress) {
+  config.check();
+  std::unique_ptr<Dataset> ds = openDataset(path, config.dataset);
+  if (ds->size() == 0) throw InputError(path, "the dataset has no frames (after --start/--end/--max-frames)");
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) throw InputError(out_dir, "cannot create the output folder: " + ec.message());
+  {
+    std::ofstream cfg(out_dir + "/config.yaml");
+    if (!cfg) throw InputError(out_dir + "/config.yaml", "cannot write");
+    cfg << "# dsmloop " << DSMLOOP_VERSION_STRING << " configuration used for " << path << "\n" << jsonToYaml(optionsToJson(config));
+  }
+  FrameStreamOptions fso;
+  fso.queue_capacity = config.queue_capacity;
+  fso.photometric = false;
+  FrameStream stream(*ds, fso);
+  const PinholeCamera cam = stream.camera();
+  spdlog::info("{}: {} frames, format {}, camera {}x{} fx {:.1f}", path, ds->size(), ds->format(), cam.width, cam.height, cam.fx);
+  System system(cam, config.system);
+  Progress bar("frames", ds->size(), progress);
+  const auto t0 = std::chrono::steady_clock::now();
+  RunSummary sum;
+  int64_t first_t = 0;
+  bool have_first = false;
+  size_t done = 0;
+  while (auto f = stream.next()) {
+    ++done;
+    if (!have_first) { first_t = f->t_ns; have_first = true; }
+    if (config.realtime) {
+      // The frame "arrives" at its timestamp (relative to the first frame). If the system is
+      // already past the next frame's arrival, this frame is dropped as a real camera would.
+      const double arrive = std::abs(nsToSec(f->t_ns - first_t));
+      const double now = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      if (now < arrive) std::this_thread::sleep_for(std::chrono::duration<double>(arrive - now));
+      else if (now > arrive + 1.0 / std::max(1.0, ds->calibration().rate_hz > 0 ? ds->calibration().rate_hz : 20.0)) {
+        ++sum.dropped;
+        system.skipFrame(f->index, f->t_ns);
+        continue;
+      }
+    }
+    cv::Mat img = f->image;
+    if (img.type() != CV_8U) img.convertTo(img, CV_8U);
+    system.addFrame(f->index, f->t_ns, img, f->exposure_ms.value_or(0.0));
+    bar.update(done, "kf " + std::to_string(system.map().size()));
+  }
+  bar.finish();
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (const SkippedFrame& s : stream.skipped()) {
+    spdlog::warn("skipped {}: {}", s.name, s.reason);
+    system.skipFrame(s.index, ds->timestampNs(s.index));
+  }
+
+  // Trajectory: every tracked frame, by its keyframe's final pose; in play order.
+  Trajectory traj, kfs;
+  for (const FrameRecord& r : system.frames())
+    if (auto T = system.framePose(r)) traj.push_back(r.t_ns, *T);
+  for (size_t i = 0; i < system.map().size(); ++i) kfs.push_back(system.map().keyframe(i).t_ns, system.map().keyframe(i).T_world_cam);
+  // TUM files are sorted by time: a reversed run writes its poses in time order too.
+  auto sortByTime = [](Trajectory& t) {
+    std::vector<size_t> idx(t.size());
+    for (size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+    std::sort(idx.begin(), idx.end(), [&](size_t a, size_t b) { return t.t_ns[a] < t.t_ns[b]; });
+    Trajectory s;
+    for (size_t i : idx) s.push_back(t.t_ns[i], t.T_world_cam[i]);
+    t = s;
+  };
+  sortByTime(traj);
+  sortByTime(kfs);
+  if (!traj.empty()) writeTrajectory(out_dir + "/trajectory.txt", traj, TrajectoryFormat::Tum);
+  else std::ofstream(out_dir + "/trajectory.txt");
+  if (!kfs.empty()) writeTrajectory(out_dir + "/keyframes.txt", kfs, TrajectoryFormat::Tum);
+  else std::ofstream(out_dir + "/keyframes.txt");
+  writePly(out_dir + "/map.ply", system.map(), cam);
+
+  sum.frames = ds->size();
+  sum.frames_tracked = traj.size();
+  sum.keyframes = system.map().size();
+  sum.points = system.map().numPoints();
+  sum.lost = system.stats().lost;
+  sum.skipped = static_cast<int>(stream.skippedCount());
+  sum.wall_s = wall;
+  sum.fps = wall > 0 ? static_cast<double>(done) / wall : 0.0;
+  sum.out_dir = out_dir;
+
+  nlohmann::json j;
+  j["dsmloop_version"] = DSMLOOP_VERSION_STRING;
+  j["dataset"] = path;
+  j["format"] = ds->format();
+  j["frames"] = sum.frames;
+  j["frames_tracked"] = sum.frames_tracked;
+  j["frames_skipped"] = sum.skipped;
+  j["frames_dropped"] = sum.dropped;
+  j["keyframes"] = sum.keyframes;
+  j["points"] = sum.points;
+  j["lost"] = sum.lost;
+  j["initialisations"] = system.stats().initialisations;
+  j["wall_s"] = sum.wall_s;
+  j["fps"] = sum.fps;
+  j["peak_memory_mib"] = peakMemoryMiB();
+  nlohmann::json st = nlohmann::json::object();
+  for (const auto& [name, s] : system.timings().snapshot())
+    st[name] = {{"mean_ms", s.meanMs()}, {"max_ms", s.max_ms}, {"count", s.count}};
+  j["stages"] = st;
+  j["config"] = optionsToJson(config);
+  if (auto gt = ds->groundTruth(); gt && traj.size() >= 3) {
+    try {
+      EvalOptions eo;
+      eo.align = true;
+      eo.correct_scale = true;
+      const EvalResult er = evaluate(*gt, traj, eo);
+      sum.has_ape = true;
+      sum.ape_rmse = er.ape.stats.rmse;
+      sum.ape_n = er.ape.stats.count;
+      j["ape_sim3"] = {{"rmse", er.ape.stats.rmse}, {"n", er.ape.stats.count}, {"scale", er.alignment.S_ref_est.scale()}};
+    } catch (const std::exception& e) {
+      spdlog::warn("evaluation against the dataset's ground truth failed: {}", e.what());
+    }
+  }
+  std::ofstream(out_dir + "/run.json") << j.dump(2) << "\n";
+  return sum;
+}
+
+}  // namespace dsmloop

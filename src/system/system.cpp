@@ -1,0 +1,411 @@
+#include "dsmloop/system/system.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/core.hpp>
+
+#include "dsmloop/io/trajectory.h"
+
+namespace dsmloop {
+
+System::System(const PinholeCamera& camera, const SystemOptions& options) : cam_(camera), options_(options) {
+  options_.check();
+  cv::setRNGSeed(options_.seed);
+  tracker_ = std::make_unique<Tracker>(cam_, options_.tracker);
+  initializer_ = std::make_unique<Initializer>(cam_, options_.init);
+  cell_size_ = selectionCellSize(cam_.width, cam_.height, options_.selector.target_points);
+}
+
+System::~System() = default;
+
+std::optional<SE3> System::framePose(const FrameRecord& f) const {
+  if (!f.tracked || f.ref_kf < 0) return std::nullopt;
+  return map_.keyframe(static_cast<size_t>(f.ref_kf)).T_world_cam * f.T_ref_cam;
+}
+
+void System::skipFrame(size_t index, int64_t t_ns) {
+  ++stats_.frames;
+  ++stats_.skipped;
+  FrameRecord r;
+  r.index = index;
+  r.t_ns = t_ns;
+  frames_.push_back(r);
+}
+
+void System::addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms) {
+  ++stats_.frames;
+  const double exposure = exposure_ms > 0 ? exposure_ms : 1.0;
+  if (state_ == State::Initialising) {
+    Timer t;
+    initialise(image, index, t_ns, exposure);
+    timings_.add("initialise", t.elapsedMs());
+    return;
+  }
+  Timer t;
+  ImagePyramid pyr(image, options_.tracker.levels);
+  timings_.add("pyramid", t.elapsedMs());
+  track(pyr, image, index, t_ns, exposure);
+}
+
+void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
+  FrameRecord rec;
+  rec.index = index;
+  rec.t_ns = t_ns;
+  frames_.push_back(rec);
+  if (!initializer_->started()) {
+    initializer_->reset(image);
+    pending_.clear();
+    pending_.push_back({index, t_ns, image.clone(), exposure});
+    return;
+  }
+  pending_.push_back({index, t_ns, image.clone(), exposure});
+  const InitResult res = initializer_->addFrame(image);
+  if (res.ok && bootstrap(res)) {
+    ++stats_.initialisations;
+    spdlog::info("initialised at frame {} ({} frames after the first, {} inliers)", index,
+                 initializer_->framesSinceFirst(), res.inliers);
+    return;
+  }
+  if (initializer_->framesSinceFirst() >= options_.init.max_frames || res.reason == "lost the initialisation tracks" ||
+      res.reason == "too few corners to track") {
+    spdlog::debug("initialisation restarts at frame {}: {}", index, res.reason);
+    initializer_->reset(image);
+    pending_.clear();
+    pending_.push_back({index, t_ns, image.clone(), exposure});
+  }
+}
+
+std::vector<Keyframe*> System::window() {
+  std::vector<Keyframe*> w;
+  for (size_t i = map_.size(); i-- > 0 && static_cast<int>(w.size()) < options_.window_size;) {
+    Keyframe& k = map_.keyframe(i);
+    if (k.segment != segment_) break;
+    w.push_back(&k);
+  }
+  std::reverse(w.begin(), w.end());
+  return w;
+}
+
+Keyframe& System::createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
+                                 const SE3& T_world_cam, const AffineLight& light) {
+  auto kf = std::make_unique<Keyframe>();
+  kf->id = static_cast<int>(map_.size());
+  kf->frame_index = index;
+  kf->t_ns = t_ns;
+  kf->T_world_cam = T_world_cam;
+  kf->light = light;
+  kf->exposure = exposure;
+  kf->pyramid = std::move(pyr);
+  kf->segment = segment_;
+  std::lock_guard<std::mutex> lock(map_.mutex());
+  Keyframe& ref = map_.addKeyframe(std::move(kf));
+  (void)image;
+  return ref;
+}
+
+void System::selectCandidates(Keyframe& kf, const cv::Mat& image) {
+  Timer t;
+  std::vector<Eigen::Vector2f> corner_px;
+  std::vector<Corner> corners;
+  if (options_.corners) {
+    CornerOptions co = options_.corner;
+    co.cell_px = cell_size_;
+    const CornerSet cs = extractCorners(image, co);
+    corners = cs.corners;
+    for (const Corner& c : corners) corner_px.emplace_back(c.px.x, c.px.y);
+  }
+  const SelectedPoints sel = selectPoints(kf.pyramid, options_.selector, corner_px, cell_size_);
+  const PyramidLevel& L = kf.pyramid.level(0);
+  kf.candidates.clear();
+  kf.corners.clear();
+  for (size_t i = 0; i < corners.size(); ++i) {
+    const Corner& c = corners[i];
+    if (c.px.x < 4 || c.px.y < 4 || c.px.x > L.width - 5 || c.px.y > L.height - 5) continue;
+    KeyframeCorner kc;
+    kc.u = c.px.x;
+    kc.v = c.px.y;
+    kc.angle = c.angle_deg;
+    kc.octave = c.octave;
+    kc.descriptor = c.descriptor;
+    kf.corners.push_back(kc);
+    CandidatePoint cp;
+    initCandidate(cp, L, c.px.x, c.px.y);
+    cp.is_corner = true;
+    cp.corner_index = static_cast<int>(kf.corners.size()) - 1;
+    kf.candidates.push_back(cp);
+  }
+  for (const Eigen::Vector2i& p : sel.pixels) {
+    CandidatePoint cp;
+    initCandidate(cp, L, static_cast<float>(p.x()), static_cast<float>(p.y()));
+    kf.candidates.push_back(cp);
+  }
+  timings_.add("select", t.elapsedMs());
+}
+
+void System::traceAndActivate(Keyframe& target) {
+  Timer t;
+  std::vector<Keyframe*> win = window();
+  const PyramidLevel& T = target.pyramid.level(0);
+  EpipolarOptions eo;
+  size_t active = 0;
+  for (Keyframe* k : win)
+    for (const MapPoint& p : k->points) active += p.outlier ? 0 : 1;
+  const int budget = std::max(0, options_.active_points - static_cast<int>(active));
+  // Collect activatable candidates first, then activate an even subset within the budget.
+  struct Act { Keyframe* host; size_t idx; float idepth; };
+  std::vector<Act> acts;
+  for (Keyframe* host : win) {
+    if (host == &target) continue;
+    const SE3 T_th = target.T_world_cam.inverse() * host->T_world_cam;
+    const float alpha = static_cast<float>(AffineLight::alpha(host->light, target.light, host->exposure, target.exposure));
+    const float beta = static_cast<float>(target.light.b - alpha * host->light.b);
+    for (size_t i = 0; i < host->candidates.size(); ++i) {
+      CandidatePoint& c = host->candidates[i];
+      if (c.bad) continue;
+      const EpipolarResult r = searchEpipolar(c, cam_, T, T_th, alpha, beta, eo);
+      if (r.status == EpipolarStatus::OutOfImage) continue;
+      if (r.status != EpipolarStatus::Good) {
+        if (r.status == EpipolarStatus::BadMatch && c.traced == 0 && r.length_px > 0 && r.energy > 2 * eo.max_residual) c.bad = true;
+        continue;
+      }
+      c.idepth_min = r.idepth_min;
+      c.idepth_max = r.idepth_max;
+      c.quality = r.quality;
+      ++c.traced;
+      const float mid = 0.5f * (r.idepth_min + r.idepth_max);
+      if (mid > 0 && (r.idepth_max - r.idepth_min) / mid < options_.activate_max_rel_interval)
+        acts.push_back({host, i, r.idepth});
+    }
+  }
+  const size_t n_act = std::min(acts.size(), static_cast<size_t>(budget));
+  if (n_act > 0) {
+    const double step = static_cast<double>(acts.size()) / static_cast<double>(n_act);
+    for (size_t k = 0; k < n_act; ++k) {
+      const Act& a = acts[static_cast<size_t>(k * step)];
+      CandidatePoint& c = a.host->candidates[a.idx];
+      MapPoint p;
+      p.u = c.u;
+      p.v = c.v;
+      p.idepth = a.idepth;
+      p.intensity = c.intensity;
+      p.weight = c.weight;
+      p.grad_sq = c.grad_sq;
+      p.is_corner = c.is_corner;
+      p.corner_index = c.corner_index;
+      a.host->points.push_back(p);
+      c.bad = true;  // consumed
+    }
+  }
+  // Drop consumed candidates.
+  for (Keyframe* host : win) {
+    auto& cs = host->candidates;
+    cs.erase(std::remove_if(cs.begin(), cs.end(), [](const CandidatePoint& c) { return c.bad; }), cs.end());
+  }
+  timings_.add("trace", t.elapsedMs());
+}
+
+void System::optimiseWindow() {
+  Timer t;
+  std::vector<Keyframe*> win = window();
+  for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i == 0);
+  const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba);
+  spdlog::debug("BA: {} kfs, {} points, rms {:.2f} -> {:.2f}, {} outliers", win.size(), rep.points, rep.initial_rms,
+                rep.final_rms, rep.outliers_removed);
+  // Remove outlier points from the window keyframes.
+  for (Keyframe* k : win) {
+    auto& ps = k->points;
+    ps.erase(std::remove_if(ps.begin(), ps.end(), [](const MapPoint& p) { return p.outlier; }), ps.end());
+  }
+  timings_.add("ba", t.elapsedMs());
+}
+
+void System::setTrackingReference(Keyframe& ref) {
+  std::vector<ReferencePoint> pts;
+  const SE3 T_ref_world = ref.T_world_cam.inverse();
+  for (Keyframe* host : window()) {
+    const SE3 T_rh = T_ref_world * host->T_world_cam;
+    for (const MapPoint& p : host->points) {
+      if (p.outlier) continue;
+      const Vec3 X = T_rh * (cam_.unproject(Vec2(p.u, p.v)) / p.idepth);
+      if (X.z() <= 1e-3) continue;
+      const Vec2 uv = cam_.project(X);
+      if (!cam_.inImage(uv, 3)) continue;
+      pts.push_back({static_cast<float>(uv.x()), static_cast<float>(uv.y()), static_cast<float>(1.0 / X.z())});
+    }
+  }
+  tracker_->setReference(&ref.pyramid, pts);
+  ref_kf_ = ref.id;
+  first_rmse_ = 0;
+}
+
+bool System::bootstrap(const InitResult& init) {
+  const size_t map_size_before = map_.size();
+  const Pending& first = pending_.front();
+  const Pending& cur = pending_.back();
+  const SE3 T_world_first = anchor_T_world_cam_.value_or(SE3());
+  Keyframe& kf0 = createKeyframe(ImagePyramid(first.image, options_.tracker.levels), first.image, first.index, first.t_ns,
+                                 first.exposure, T_world_first, AffineLight());
+  selectCandidates(kf0, first.image);
+  Keyframe& kf1 = createKeyframe(ImagePyramid(cur.image, options_.tracker.levels), cur.image, cur.index, cur.t_ns,
+                                 cur.exposure, T_world_first * init.T_cur_first.inverse(), AffineLight());
+  // Depth of the first keyframe's candidates by epipolar search in the current frame.
+  const float id_lo = static_cast<float>(1.0 / (init.max_depth * 3.0));
+  const float id_hi = static_cast<float>(1.0 / (init.min_depth * 0.33));
+  for (CandidatePoint& c : kf0.candidates) {
+    c.idepth_min = id_lo;
+    c.idepth_max = id_hi;
+  }
+  const int saved_budget = options_.active_points;
+  traceAndActivate(kf1);
+  options_.active_points = saved_budget;
+  if (kf0.points.size() < 100) {
+    spdlog::debug("initialisation rejected: only {} points got a depth", kf0.points.size());
+    // Undo: the map keeps no keyframe of a failed attempt.
+    map_.truncate(map_size_before);
+    return false;
+  }
+  optimiseWindow();
+  // Normalise the scale: median inverse depth of the first keyframe's points = 1 (only for the
+  // first segment; later segments keep the scale of the anchor as it is).
+  selectCandidates(kf1, cur.image);
+  state_ = State::Tracking;
+  setTrackingReference(kf1);
+  // Frames between the two keyframes: track them against the new reference.
+  const SE3 T_ref_world = kf1.T_world_cam.inverse();
+  for (size_t i = 0; i < pending_.size(); ++i) {
+    const Pending& p = pending_[i];
+    FrameRecord* rec = nullptr;
+    for (auto it = frames_.rbegin(); it != frames_.rend(); ++it)
+      if (it->index == p.index) { rec = &*it; break; }
+    if (!rec) continue;
+    if (i == 0) {
+      rec->tracked = true;
+      rec->ref_kf = kf0.id;
+      rec->T_ref_cam = SE3();
+      continue;
+    }
+    if (i + 1 == pending_.size()) {
+      rec->tracked = true;
+      rec->ref_kf = kf1.id;
+      rec->T_ref_cam = SE3();
+      continue;
+    }
+    const double u = static_cast<double>(i) / static_cast<double>(pending_.size() - 1);
+    const SE3 T_world_guess = SE3::interpolate(kf0.T_world_cam, kf1.T_world_cam, u);
+    const ImagePyramid pyr(p.image, options_.tracker.levels);
+    const TrackResult tr = tracker_->track(pyr, T_ref_world * T_world_guess, 0.0, 0.0);
+    if (tr.ok) {
+      rec->tracked = true;
+      rec->ref_kf = kf1.id;
+      rec->T_ref_cam = tr.T_cur_ref.inverse();
+    }
+  }
+  stats_.frames_tracked = static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [](const FrameRecord& f) { return f.tracked; }));
+  pending_.clear();
+  T_last_ref_ = SE3();
+  T_prev_ref_ = kf1.T_world_cam.inverse() * kf0.T_world_cam;
+  have_motion_ = false;
+  last_a_ = last_b_ = 0;
+  return true;
+}
+
+void System::track(const ImagePyramid& pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
+  Timer timer;
+  FrameRecord rec;
+  rec.index = index;
+  rec.t_ns = t_ns;
+  Keyframe& ref = map_.keyframe(static_cast<size_t>(ref_kf_));
+  // Motion hypotheses relative to the reference: constant velocity, half, none, double.
+  const SE3 vel = T_last_ref_ * T_prev_ref_.inverse();  // last motion (cur_from_prev), in ref frame terms
+  std::vector<SE3> hyps;
+  hyps.push_back(vel * T_last_ref_);
+  hyps.push_back(T_last_ref_);
+  hyps.push_back(SE3::exp(0.5 * vel.log()) * T_last_ref_);
+  hyps.push_back(SE3::exp(2.0 * vel.log()) * T_last_ref_);
+  TrackResult best;
+  best.rmse = 1e9;
+  for (size_t h = 0; h < hyps.size(); ++h) {
+    const TrackResult r = tracker_->track(pyr, hyps[h], last_a_, last_b_);
+    if (r.ok && r.rmse < best.rmse) best = r;
+    // The first hypothesis is usually right: stop when it is clearly good.
+    if (best.ok && best.rmse < 1.5 * std::max(first_rmse_, 3.0)) break;
+  }
+  if (!best.ok) {
+    // Small rotations around the constant-velocity guess.
+    for (int k = 0; k < 6 && !best.ok; ++k) {
+      Vec6 d = Vec6::Zero();
+      d[3 + k / 2] = (k % 2 ? -1 : 1) * 0.02;
+      const TrackResult r = tracker_->track(pyr, SE3::exp(d) * hyps[0], last_a_, last_b_);
+      if (r.ok && r.rmse < best.rmse) best = r;
+    }
+  }
+  timings_.add("track", timer.elapsedMs());
+  if (!best.ok) {
+    ++stats_.lost;
+    spdlog::warn("tracking lost at frame {} ({}): re-initialising", index, index);
+    frames_.push_back(rec);
+    // Start a new segment anchored at the last good pose.
+    anchor_T_world_cam_ = ref.T_world_cam * T_last_ref_.inverse();
+    ++segment_;
+    for (size_t i = 0; i < map_.size(); ++i) map_.keyframe(i).fixed = true;
+    state_ = State::Initialising;
+    initializer_->reset(image);
+    pending_.clear();
+    pending_.push_back({index, t_ns, image.clone(), exposure});
+    return;
+  }
+  if (first_rmse_ == 0) first_rmse_ = best.rmse;
+  rec.tracked = true;
+  rec.ref_kf = ref_kf_;
+  rec.T_ref_cam = best.T_cur_ref.inverse();
+  rec.rmse = best.rmse;
+  frames_.push_back(rec);
+  ++stats_.frames_tracked;
+  T_prev_ref_ = T_last_ref_;
+  T_last_ref_ = best.T_cur_ref;
+  have_motion_ = true;
+  last_a_ = best.a;
+  last_b_ = best.b;
+
+  // Keyframe decision.
+  const double wh = cam_.width + cam_.height;
+  const KeyframeOptions& ko = options_.keyframe;
+  const double score = ko.flow_t_weight * best.flow_t / wh + ko.flow_rt_weight * best.flow_rt / wh + ko.affine_weight * std::abs(best.a);
+  const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
+  const bool need_kf = score > 1.0 || best.rmse > ko.rmse_growth * first_rmse_ || dt > ko.max_interval_s;
+  if (!need_kf) return;
+
+  Timer tk;
+  AffineLight light;
+  light.a = ref.light.a + best.a - std::log(exposure / ref.exposure);
+  light.b = best.b + std::exp(best.a) * ref.light.b;
+  const SE3 T_world_cam = ref.T_world_cam * best.T_cur_ref.inverse();
+  Keyframe& kf = createKeyframe(pyr, image, index, t_ns, exposure, T_world_cam, light);
+  traceAndActivate(kf);
+  optimiseWindow();
+  selectCandidates(kf, image);
+  // Frames keep their pose relative to their keyframe; the new frame is the keyframe itself.
+  frames_.back().ref_kf = kf.id;
+  frames_.back().T_ref_cam = SE3();
+  // Older keyframes leave the window: fixed, candidates dropped, kept in the map.
+  std::vector<Keyframe*> win = window();
+  for (size_t i = 0; i + 1 < map_.size(); ++i) {
+    Keyframe& k = map_.keyframe(i);
+    if (std::find(win.begin(), win.end(), &k) == win.end()) {
+      k.fixed = true;
+      k.candidates.clear();
+      k.candidates.shrink_to_fit();
+    }
+  }
+  const SE3 T_new_old = kf.T_world_cam.inverse() * ref.T_world_cam;
+  T_last_ref_ = SE3();
+  T_prev_ref_ = T_new_old * T_prev_ref_;
+  last_a_ = 0;
+  last_b_ = 0;
+  setTrackingReference(kf);
+  timings_.add("keyframe", tk.elapsedMs());
+}
+
+}  // namespace dsmloop
