@@ -235,9 +235,15 @@ void UndistortOptions::check() const {
 namespace {
 // Unprojects a distorted pixel to the z = 1 plane, clamping rays that a pinhole cannot show.
 Vec2 borderRay(const CameraCalibration& c, double u, double v) {
-  const Vec3 r = c.unprojectDistorted(Vec2(u, v));
   constexpr double kMax = 10.0;  // ~84 degrees off axis
-  return Vec2(std::clamp(r.x(), -kMax, kMax), std::clamp(r.y(), -kMax, kMax));
+  const Vec2 dir((u - c.cx) / c.fx, (v - c.cy) / c.fy);
+  const Vec3 r = c.unprojectDistorted(Vec2(u, v));
+  // Rays at or beyond 90 degrees (fisheye) cannot be shown by a pinhole: clamp them.
+  if (!r.allFinite() || r.head<2>().dot(dir) < 0 || r.head<2>().norm() > kMax) {
+    const double n = dir.norm();
+    return n > 0 ? Vec2(dir / n * kMax) : Vec2(0, 0);
+  }
+  return r.head<2>();
 }
 
 bool insideInput(const CameraCalibration& c, const Vec2& uv) {
@@ -290,33 +296,39 @@ Undistorter::Undistorter(const CameraCalibration& calib, const UndistortOptions&
     in_ymax = std::min(in_ymax, bottom.y());
     grow(left), grow(right), grow(top), grow(bottom);
   }
-  // Shrink the inner rectangle until its whole border projects into the input image.
-  for (int iter = 0; iter < 1000; ++iter) {
+  // The output K for a rectangle, shrunk (by 0.1% per side and step) until every output border
+  // pixel of the crop samples inside the input image.
+  const double a = options.alpha;
+  auto setK = [&]() {
+    const double xmin = in_xmin + a * (out_xmin - in_xmin), xmax = in_xmax + a * (out_xmax - in_xmax);
+    const double ymin = in_ymin + a * (out_ymin - in_ymin), ymax = in_ymax + a * (out_ymax - in_ymax);
+    out_.fx = (W - 1) / (xmax - xmin);
+    out_.fy = (H - 1) / (ymax - ymin);
+    out_.cx = -xmin * out_.fx;
+    out_.cy = -ymin * out_.fy;
+  };
+  auto inside = [&](int u, int v) { return insideInput(calib, calib.projectDistorted(out_.unproject(Vec2(u, v)))); };
+  for (int iter = 0;; ++iter) {
+    setK();
+    if (a > 0) break;  // with alpha > 0 black borders are wanted
     bool bad_l = false, bad_r = false, bad_t = false, bad_b = false;
-    for (int i = 0; i <= samples; ++i) {
-      const double t = static_cast<double>(i) / samples;
-      const double x = in_xmin + t * (in_xmax - in_xmin), y = in_ymin + t * (in_ymax - in_ymin);
-      if (!insideInput(calib, calib.projectDistorted(Vec3(in_xmin, y, 1)))) bad_l = true;
-      if (!insideInput(calib, calib.projectDistorted(Vec3(in_xmax, y, 1)))) bad_r = true;
-      if (!insideInput(calib, calib.projectDistorted(Vec3(x, in_ymin, 1)))) bad_t = true;
-      if (!insideInput(calib, calib.projectDistorted(Vec3(x, in_ymax, 1)))) bad_b = true;
+    for (int v = 0; v < H; ++v) {
+      bad_l = bad_l || !inside(0, v);
+      bad_r = bad_r || !inside(W - 1, v);
+    }
+    for (int u = 0; u < W; ++u) {
+      bad_t = bad_t || !inside(u, 0);
+      bad_b = bad_b || !inside(u, H - 1);
     }
     if (!(bad_l || bad_r || bad_t || bad_b)) break;
-    const double sx = 0.002 * (in_xmax - in_xmin), sy = 0.002 * (in_ymax - in_ymin);
+    const double sx = 0.001 * (in_xmax - in_xmin), sy = 0.001 * (in_ymax - in_ymin);
     if (bad_l) in_xmin += sx;
     if (bad_r) in_xmax -= sx;
     if (bad_t) in_ymin += sy;
     if (bad_b) in_ymax -= sy;
-    if (in_xmax <= in_xmin || in_ymax <= in_ymin)
+    if (iter > 2000 || in_xmax <= in_xmin || in_ymax <= in_ymin)
       throw InputError(calib.source, "cannot find a valid undistorted image area (distortion too strong?)");
   }
-  const double a = options.alpha;
-  const double xmin = in_xmin + a * (out_xmin - in_xmin), xmax = in_xmax + a * (out_xmax - in_xmax);
-  const double ymin = in_ymin + a * (out_ymin - in_ymin), ymax = in_ymax + a * (out_ymax - in_ymax);
-  out_.fx = (W - 1) / (xmax - xmin);
-  out_.fy = (H - 1) / (ymax - ymin);
-  out_.cx = -xmin * out_.fx;
-  out_.cy = -ymin * out_.fy;
 
   map_x_.create(H, W, CV_32F);
   map_y_.create(H, W, CV_32F);
