@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <charconv>
 #include <cmath>
 #include <stdexcept>
 
@@ -65,6 +66,17 @@ void EvalOptions::check() const {
   parsePoseRelation(pose_relation);
 }
 
+double evoSeconds(int64_t t_ns) {
+  // The double nearest to the exact decimal value t_ns * 1e-9, i.e. what parsing the seconds text
+  // gives (from_chars rounds correctly).
+  const bool neg = t_ns < 0;
+  const uint64_t mag = neg ? static_cast<uint64_t>(-(t_ns + 1)) + 1u : static_cast<uint64_t>(t_ns);
+  const std::string text = fmt::format("{}{}.{:09d}", neg ? "-" : "", mag / 1000000000u, mag % 1000000000u);
+  double v = 0.0;
+  std::from_chars(text.data(), text.data() + text.size(), v);
+  return v;
+}
+
 Association associate(const Trajectory& ref, const Trajectory& est, double max_diff_s, double offset_s) {
   if (ref.empty() || est.empty()) throw InputError("association: a trajectory is empty");
   Association a;
@@ -78,33 +90,36 @@ Association associate(const Trajectory& ref, const Trajectory& est, double max_d
     }
     return a;
   }
-  const int64_t max_diff = std::llround(max_diff_s * 1e9);
-  const int64_t offset = std::llround(offset_s * 1e9);
-  // evo: the shorter trajectory (the estimate when equal) looks up the nearest pose of the longer.
+  // evo compares timestamps as doubles parsed from the files' decimal seconds; near-ties (common:
+  // files with 4-6 decimals) are decided by that rounding, so the comparison is done the same way.
   const bool est_longer = est.size() > ref.size();
-  const std::vector<int64_t>& shortt = est_longer ? ref.t_ns : est.t_ns;
-  const std::vector<int64_t>& longt = est_longer ? est.t_ns : ref.t_ns;
-  // The offset is added to the estimate's stamps: to the long ones, or subtracted from the short.
-  const int64_t long_shift = est_longer ? offset : -offset;
+  const std::vector<int64_t>& short_ns = est_longer ? ref.t_ns : est.t_ns;
+  const std::vector<int64_t>& long_ns = est_longer ? est.t_ns : ref.t_ns;
+  // The offset is added to the estimate's stamps: to the long ones, or subtracted from the long ones.
+  const double long_shift = est_longer ? offset_s : -offset_s;
+  std::vector<double> longt(long_ns.size());
+  for (size_t k = 0; k < long_ns.size(); ++k) longt[k] = evoSeconds(long_ns[k]) + long_shift;
   std::vector<size_t>& short_idx = est_longer ? a.ref_idx : a.est_idx;
   std::vector<size_t>& long_idx = est_longer ? a.est_idx : a.ref_idx;
-  for (size_t i = 0; i < shortt.size(); ++i) {
-    const int64_t s = shortt[i] - long_shift;  // compare s against the unshifted long stamps
+  for (size_t i = 0; i < short_ns.size(); ++i) {
+    const double s = evoSeconds(short_ns[i]);
     const auto it = std::lower_bound(longt.begin(), longt.end(), s);
     size_t best = longt.size();
-    int64_t best_d = 0;
+    double best_d = 0;
     if (it != longt.begin()) {
       best = static_cast<size_t>(it - longt.begin()) - 1;
-      best_d = s - longt[best];
+      best_d = std::abs(longt[best] - s);
     }
     if (it != longt.end()) {
-      const int64_t d = *it - s;
+      const double d = std::abs(*it - s);
       if (best == longt.size() || d < best_d) {  // ties keep the earlier pose, as numpy's argmin
         best = static_cast<size_t>(it - longt.begin());
         best_d = d;
       }
     }
-    if (best_d <= max_diff) {
+    // Repeated stamps: numpy's argmin returns the first of them.
+    while (best > 0 && best < longt.size() && longt[best - 1] == longt[best]) --best;
+    if (best_d <= max_diff_s) {
       short_idx.push_back(i);
       long_idx.push_back(best);
     }

@@ -103,13 +103,16 @@ Lines readDataLines(const std::string& path) {
   return lines;
 }
 
-void checkIncreasing(const Trajectory& traj, const std::string& at) {
+void checkIncreasing(const Trajectory& traj, const std::string& at, bool allow_duplicates) {
   const size_t n = traj.t_ns.size();
-  if (n >= 2 && traj.t_ns[n - 1] <= traj.t_ns[n - 2])
-    throw InputError(at, "timestamps must strictly increase");
+  if (n < 2) return;
+  const int64_t prev = traj.t_ns[n - 2], cur = traj.t_ns[n - 1];
+  if (cur < prev) throw InputError(at, "timestamps must strictly increase (this one goes back in time)");
+  if (cur == prev && !allow_duplicates)
+    throw InputError(at, "timestamps must strictly increase (this one repeats the previous line's)");
 }
 
-Trajectory readTum(const std::string& path, const Lines& lines) {
+Trajectory readTum(const std::string& path, const Lines& lines, bool dup) {
   Trajectory traj;
   for (const auto& [no, text] : lines.data) {
     const std::string at = where(path, no);
@@ -127,12 +130,12 @@ Trajectory readTum(const std::string& path, const Lines& lines) {
       if (!parseDouble(f[k + 1], v[k])) throw InputError(at, "not a finite number: '" + f[k + 1] + "'");
     const Quat q = checkedQuat(v[6], v[3], v[4], v[5], at);
     traj.push_back(t, SE3(q, Vec3(v[0], v[1], v[2])));
-    checkIncreasing(traj, at);
+    checkIncreasing(traj, at, dup);
   }
   return traj;
 }
 
-Trajectory readEuroc(const std::string& path, const Lines& lines) {
+Trajectory readEuroc(const std::string& path, const Lines& lines, bool dup) {
   Trajectory traj;
   bool first = true;
   for (const auto& [no, text] : lines.data) {
@@ -156,7 +159,7 @@ Trajectory readEuroc(const std::string& path, const Lines& lines) {
       if (!parseDouble(f[k + 1], v[k])) throw InputError(at, "not a finite number: '" + f[k + 1] + "'");
     const Quat q = checkedQuat(v[3], v[4], v[5], v[6], at);
     traj.push_back(t, SE3(q, Vec3(v[0], v[1], v[2])));
-    checkIncreasing(traj, at);
+    checkIncreasing(traj, at, dup);
   }
   return traj;
 }
@@ -237,12 +240,17 @@ TrajectoryFormat detectTrajectoryFormat(const std::string& path) {
 }
 
 Trajectory readTrajectory(const std::string& path, TrajectoryFormat format) {
+  return readTrajectory(path, format, TrajectoryReadOptions{});
+}
+
+Trajectory readTrajectory(const std::string& path, TrajectoryFormat format, const TrajectoryReadOptions& options) {
+  const bool dup = options.allow_duplicate_timestamps;
   if (format == TrajectoryFormat::Auto) format = detectTrajectoryFormat(path);
   const Lines lines = readDataLines(path);
   Trajectory traj;
   switch (format) {
-    case TrajectoryFormat::Tum: traj = readTum(path, lines); break;
-    case TrajectoryFormat::Euroc: traj = readEuroc(path, lines); break;
+    case TrajectoryFormat::Tum: traj = readTum(path, lines, dup); break;
+    case TrajectoryFormat::Euroc: traj = readEuroc(path, lines, dup); break;
     case TrajectoryFormat::Kitti: traj = readKitti(path, lines); break;
     case TrajectoryFormat::Auto: break;
   }

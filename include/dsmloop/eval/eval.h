@@ -3,7 +3,8 @@
 //   1. association: for each pose of the shorter trajectory, the nearest timestamp of the longer
 //      one within max_diff (evo's sync.associate_trajectories: pairs in the shorter one's order, a
 //      pose of the longer one may be used twice, ties go to the earlier pose; equal lengths: the
-//      estimate is "shorter"). KITTI trajectories (by_index) are paired by index and must have the
+//      estimate is "shorter"). Time differences are computed on the doubles evo would read from
+//      the files (see evoSeconds), so that near-ties in files with few decimals go the same way. KITTI trajectories (by_index) are paired by index and must have the
 //      same length.
 //   2. alignment of the estimate onto the reference: Umeyama SE(3) (--align), Sim(3) (--align
 //      --correct_scale), scale only (--correct_scale), or the first pose (--align_origin); the
@@ -55,6 +56,9 @@ struct Association {
   std::vector<size_t> ref_idx, est_idx;
   size_t size() const { return ref_idx.size(); }
 };
+
+/// The double evo would read for this time in seconds: the one nearest to t_ns * 1e-9 exactly.
+double evoSeconds(int64_t t_ns);
 
 /// Associates as evo does (see the top of this file). Throws InputError when nothing matches or
 /// when index-paired trajectories differ in length.

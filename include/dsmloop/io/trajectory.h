@@ -38,6 +38,15 @@ TrajectoryFormat detectTrajectoryFormat(const std::string& path);
 /// or an empty file. Timestamps must strictly increase (TUM/EuRoC).
 Trajectory readTrajectory(const std::string& path, TrajectoryFormat format = TrajectoryFormat::Auto);
 
+struct TrajectoryReadOptions {
+  /// Accept repeated timestamps (non-decreasing instead of strictly increasing), as evo does; some
+  /// published estimates have them (evo's own V102.txt). Off by default: a repeated stamp is
+  /// usually a broken file.
+  bool allow_duplicate_timestamps = false;
+};
+/// readTrajectory with options.
+Trajectory readTrajectory(const std::string& path, TrajectoryFormat format, const TrajectoryReadOptions& options);
+
 /// Writes a trajectory; TUM timestamps in seconds with 9 decimals. Throws InputError on I/O failure.
 void writeTrajectory(const std::string& path, const Trajectory& traj, TrajectoryFormat format);
 

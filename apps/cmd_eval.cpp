@@ -1,0 +1,169 @@
+// dsmloop eval REF EST: absolute and relative pose error of an estimated trajectory against a
+// reference, computed as evo_ape / evo_rpe do (same association, alignment, statistics).
+#include <fmt/format.h>
+
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "commands.h"
+#include "dsmloop/eval/eval.h"
+#include "dsmloop/io/trajectory.h"
+#include "dsmloop/util/error.h"
+#include "dsmloop/util/options_io.h"
+
+namespace dsmloop::app {
+namespace {
+
+struct EvalCliArgs {
+  std::string ref_path, est_path;
+  std::string ref_format = "auto", est_format = "auto";
+  std::string metric = "both";
+  std::string config;
+  std::string json_out, aligned_out, errors_out;
+  bool allow_duplicates = false;
+  EvalOptions options;
+};
+
+nlohmann::json statsJson(const MetricResult& m) {
+  nlohmann::json j;
+  j["title"] = m.title;
+  j["unit"] = m.unit;
+  j["count"] = m.stats.count;
+  if (m.stats.count) {
+    j["rmse"] = m.stats.rmse;
+    j["mean"] = m.stats.mean;
+    j["median"] = m.stats.median;
+    j["std"] = m.stats.std;
+    j["min"] = m.stats.min;
+    j["max"] = m.stats.max;
+    j["sse"] = m.stats.sse;
+  }
+  return j;
+}
+
+/// evo's pretty_str layout: right-aligned names, a tab, 6 decimals.
+std::string statsText(const MetricResult& m) {
+  if (!m.stats.count) return m.title + "\n";
+  std::string s = m.title + "\n\n";
+  const auto line = [&](const char* name, double v) { s += fmt::format("{:>10}\t{:.6f}\n", name, v); };
+  line("max", m.stats.max);
+  line("mean", m.stats.mean);
+  line("median", m.stats.median);
+  line("min", m.stats.min);
+  line("rmse", m.stats.rmse);
+  line("sse", m.stats.sse);
+  line("std", m.stats.std);
+  return s;
+}
+
+void writeText(const std::string& path, const std::string& text) {
+  std::ofstream f(path, std::ios::binary | std::ios::trunc);
+  if (!f) throw InputError(path, "cannot open for writing");
+  f << text;
+  f.close();
+  if (!f) throw InputError(path, "write failed");
+}
+
+std::string errorsCsv(const MetricResult& ape, const MetricResult& rpe) {
+  std::string s = "#metric,timestamp [ns],error [" + ape.unit + "]\n";
+  for (const MetricResult* m : {&ape, &rpe})
+    for (size_t i = 0; i < m->errors.size(); ++i) s += fmt::format("{},{},{}\n", m->name, m->t_ns[i], m->errors[i]);
+  return s;
+}
+
+int runEval(const EvalCliArgs& a) {
+  EvalOptions options = a.options;
+  if (!a.config.empty()) {
+    // The file holds an `eval:` mapping or the options themselves; its values override the flags.
+    nlohmann::json j = loadYamlFile(a.config);
+    if (j.is_object() && j.contains("eval")) j = j.at("eval");
+    try {
+      optionsFromJson(j, options);
+    } catch (const InputError& e) {
+      throw InputError(a.config, e.what());
+    }
+  }
+  options.check();
+  if (a.metric != "ape" && a.metric != "rpe" && a.metric != "both")
+    throw InputError("--metric '" + a.metric + "': expected ape, rpe or both");
+
+  TrajectoryReadOptions read_options;
+  read_options.allow_duplicate_timestamps = a.allow_duplicates;
+  const Trajectory ref = readTrajectory(a.ref_path, parseTrajectoryFormat(a.ref_format), read_options);
+  const Trajectory est = readTrajectory(a.est_path, parseTrajectoryFormat(a.est_format), read_options);
+  EvalResult r = evaluate(ref, est, options);
+
+  std::string out = fmt::format("reference: {} ({} poses)\nestimate:  {} ({} poses)\nassociated pairs: {}\n",
+                                a.ref_path, ref.size(), a.est_path, est.size(), r.association.size());
+  const Sim3& S = r.alignment.S_ref_est;
+  if (options.align || options.correct_scale || options.align_origin) {
+    const Vec3 t = S.translation();
+    const Quat q = S.quat();
+    out += fmt::format("alignment S_ref_est: scale {:.9g}, t [{:.6f} {:.6f} {:.6f}], q_xyzw [{:.6f} {:.6f} {:.6f} {:.6f}]\n",
+                       S.scale(), t.x(), t.y(), t.z(), q.x(), q.y(), q.z(), q.w());
+    if (r.alignment.degenerate)
+      out += "warning: the associated positions are collinear: the alignment's rotation about that line is arbitrary\n";
+  }
+  if (a.metric != "rpe") out += "\n" + statsText(r.ape);
+  if (a.metric != "ape") out += "\n" + statsText(r.rpe);
+  std::fputs(out.c_str(), stdout);
+
+  if (!a.json_out.empty()) {
+    nlohmann::json j;
+    j["reference"] = a.ref_path;
+    j["estimate"] = a.est_path;
+    j["reference_poses"] = ref.size();
+    j["estimate_poses"] = est.size();
+    j["associated_pairs"] = r.association.size();
+    j["options"] = optionsToJson(options);
+    j["alignment"] = {{"scale", S.scale()},
+                      {"translation", {S.translation().x(), S.translation().y(), S.translation().z()}},
+                      {"quaternion_xyzw", {S.quat().x(), S.quat().y(), S.quat().z(), S.quat().w()}},
+                      {"degenerate", r.alignment.degenerate}};
+    if (a.metric != "rpe") j["ape"] = statsJson(r.ape);
+    if (a.metric != "ape") j["rpe"] = statsJson(r.rpe);
+    writeText(a.json_out, j.dump(2) + "\n");
+  }
+  if (!a.aligned_out.empty()) writeTrajectory(a.aligned_out, r.est_aligned, TrajectoryFormat::Tum);
+  if (!a.errors_out.empty()) writeText(a.errors_out, errorsCsv(r.ape, r.rpe));
+  return kExitOk;
+}
+
+const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_code) {
+  auto args = std::make_shared<EvalCliArgs>();
+  CLI::App* cmd = root.add_subcommand(
+      "eval",
+      "Absolute (APE) and relative (RPE) pose error of an estimated trajectory against a reference, "
+      "computed as evo_ape/evo_rpe do. Formats: TUM, EuRoC CSV, KITTI (auto-detected).");
+  cmd->add_option("reference", args->ref_path, "reference (ground truth) trajectory file")->required();
+  cmd->add_option("estimate", args->est_path, "estimated trajectory file")->required();
+  cmd->add_option("--ref-format", args->ref_format, "tum|euroc|kitti|auto")->capture_default_str();
+  cmd->add_option("--est-format", args->est_format, "tum|euroc|kitti|auto")->capture_default_str();
+  cmd->add_option("--metric", args->metric, "ape|rpe|both")->capture_default_str();
+  cmd->add_flag("-a,--align", args->options.align, "Umeyama SE(3) alignment (with -s: Sim(3))");
+  cmd->add_flag("-s,--correct-scale", args->options.correct_scale, "correct the scale (alone: scale only)");
+  cmd->add_flag("--align-origin", args->options.align_origin, "align the first poses");
+  cmd->add_option("--n-to-align", args->options.n_to_align, "use the first N pairs for alignment (-1: all)")
+      ->capture_default_str();
+  cmd->add_option("-r,--pose-relation", args->options.pose_relation,
+                  "trans_part|angle_deg|angle_rad|rot_part|full")
+      ->capture_default_str();
+  cmd->add_option("--t-max-diff", args->options.max_diff_s, "max. timestamp difference for association [s]")
+      ->capture_default_str();
+  cmd->add_option("--t-offset", args->options.offset_s, "offset added to the estimate's timestamps [s]")
+      ->capture_default_str();
+  cmd->add_option("--delta", args->options.delta, "RPE pair distance [frames]")->capture_default_str();
+  cmd->add_flag("--all-pairs", args->options.all_pairs, "RPE: use all pairs, not only consecutive ones");
+  cmd->add_flag("--allow-duplicate-stamps", args->allow_duplicates,
+                "accept repeated timestamps in the files (evo does; they are refused by default)");
+  cmd->add_option("--config", args->config, "YAML file with eval options (its values override the flags)");
+  cmd->add_option("--json", args->json_out, "write the results as JSON");
+  cmd->add_option("--save-aligned", args->aligned_out, "write the associated, aligned estimate (TUM)");
+  cmd->add_option("--save-errors", args->errors_out, "write the per-pose errors (CSV)");
+  cmd->callback([args, &exit_code]() { exit_code = runEval(*args); });
+});
+
+}  // namespace
+}  // namespace dsmloop::app
