@@ -1,0 +1,306 @@
+#include "dsmloop/synth/renderer.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "dsmloop/util/options.h"
+#include "rng.h"
+
+namespace dsmloop::synth {
+
+void RealismOptions::check() const {
+  requireOption(std::isfinite(exposure) && exposure > 0, "realism.exposure", "must be > 0");
+  requireOption(std::isfinite(ae_target) && ae_target > 0.02 && ae_target < 0.98, "realism.ae_target",
+                "must be in (0.02, 0.98)");
+  requireOption(std::isfinite(ae_speed) && ae_speed > 0 && ae_speed <= 1, "realism.ae_speed", "must be in (0, 1]");
+  requireOption(std::isfinite(vignetting) && vignetting >= 0 && vignetting < 1, "realism.vignetting",
+                "must be in [0, 1)");
+  requireOption(std::isfinite(gamma) && gamma >= 0.2 && gamma <= 5, "realism.gamma", "must be in [0.2, 5]");
+  requireOption(std::isfinite(noise_sigma) && noise_sigma >= 0 && noise_sigma <= 50, "realism.noise_sigma",
+                "must be in [0, 50]");
+  requireOption(motion_blur_samples >= 1 && motion_blur_samples <= 64, "realism.motion_blur_samples",
+                "must be in [1, 64]");
+  requireOption(std::isfinite(exposure_time_s) && exposure_time_s >= 0 && exposure_time_s <= 1,
+                "realism.exposure_time_s", "must be in [0, 1]");
+}
+
+namespace {
+constexpr int kTile = 16;
+
+/// A quad expressed in the camera frame for one pose (floats for speed).
+struct CamQuad {
+  float n[3];    // unit normal
+  float on;      // o . n  (negative when the camera is in front)
+  float o[3];    // origin
+  float a[3];    // dual vector: s = (p - o) . a
+  float b[3];    // dual vector: r = (p - o) . b
+  float texels_per_m;
+  int id;
+  // bounding sphere as seen from the camera: unit direction and angular radius
+  float dir[3];
+  float cos_ext, sin_ext, ext;
+  bool contains_camera;
+};
+
+inline float dot3(const float* a, const float* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+struct Sample {
+  float t;
+  int quad;
+  float s, r, denom;
+};
+
+inline Sample castRay(const float* d, const CamQuad* quads, const int* cand, int ncand) {
+  Sample best{std::numeric_limits<float>::infinity(), -1, 0, 0, 0};
+  for (int k = 0; k < ncand; ++k) {
+    const CamQuad& q = quads[cand[k]];
+    const float denom = dot3(d, q.n);
+    if (denom >= 0.f) continue;
+    const float t = q.on / denom;
+    if (!(t > 0.f) || t >= best.t) continue;
+    const float p[3] = {t * d[0] - q.o[0], t * d[1] - q.o[1], t * d[2] - q.o[2]};
+    const float s = dot3(p, q.a);
+    if (s < 0.f || s > 1.f) continue;
+    const float r = dot3(p, q.b);
+    if (r < 0.f || r > 1.f) continue;
+    best = Sample{t, cand[k], s, r, denom};
+  }
+  return best;
+}
+
+inline float shade(const Scene& scene, const CamQuad* quads, const Sample& h, float pixel_angle) {
+  if (h.quad < 0) return 0.f;
+  const CamQuad& q = quads[h.quad];
+  // Footprint of the pixel on the surface in texels: isotropic compromise between the minor
+  // (t * angle) and major (t * angle / cos) axes of the footprint ellipse.
+  const float cosi = std::max(-h.denom, 0.02f);
+  const float fp = h.t * pixel_angle * q.texels_per_m / std::sqrt(cosi);
+  const float lod = fp > 1.f ? std::log2(fp) : 0.f;
+  return scene.albedo(q.id, h.s, h.r, lod) * scene.shading(q.id, h.s, h.r);
+}
+}  // namespace
+
+Renderer::Renderer(const Scene& scene, const SynthCamera& camera) : scene_(scene), camera_(camera) {
+  if (!scene.finalized()) throw InputError("synth renderer: scene is not finalized");
+  const int w = camera.width(), h = camera.height();
+  tiles_x_ = (w + kTile - 1) / kTile;
+  tiles_y_ = (h + kTile - 1) / kTile;
+  for (int ty = 0; ty < tiles_y_; ++ty)
+    for (int tx = 0; tx < tiles_x_; ++tx) {
+      Tile t;
+      t.x0 = tx * kTile;
+      t.y0 = ty * kTile;
+      t.x1 = std::min(w, t.x0 + kTile);
+      t.y1 = std::min(h, t.y0 + kTile);
+      Vec3 axis = Vec3::Zero();
+      for (int y = t.y0; y < t.y1; ++y)
+        for (int x = t.x0; x < t.x1; ++x) {
+          const float* r = camera.ray(x, y);
+          axis += Vec3(r[0], r[1], r[2]);
+        }
+      axis.normalize();
+      double max_angle = 0, max_pa = 0;
+      for (int y = t.y0; y < t.y1; ++y)
+        for (int x = t.x0; x < t.x1; ++x) {
+          const float* r = camera.ray(x, y);
+          const double c = std::clamp(axis.dot(Vec3(r[0], r[1], r[2])), -1.0, 1.0);
+          max_angle = std::max(max_angle, std::acos(c));
+          max_pa = std::max(max_pa, static_cast<double>(camera.pixelAngle(x, y)));
+        }
+      // Margin: one pixel (sub-pixel rays of edge antialiasing) plus float rounding.
+      t.half = static_cast<float>(max_angle + max_pa + 1e-4);
+      t.cos_half = std::cos(t.half);
+      for (int i = 0; i < 3; ++i) t.axis[i] = static_cast<float>(axis[i]);
+      tiles_.push_back(t);
+    }
+}
+
+void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv::Mat* depth,
+                                cv::Mat* quad_id, bool edge_antialiasing) const {
+  const int w = camera_.width(), h = camera_.height();
+  irradiance.create(h, w, CV_32F);
+  cv::Mat ids(h, w, CV_32S);
+  cv::Mat tmat(h, w, CV_32F);
+  const SE3 T_cam_world = T_world_cam.inverse();
+  const Mat3 R = T_cam_world.rotation();
+  const auto& quads = scene_.quads();
+  std::vector<CamQuad> cq(quads.size());
+  std::vector<int> front;  // quads whose front side faces the camera
+  front.reserve(quads.size());
+  for (size_t i = 0; i < quads.size(); ++i) {
+    const Quad& q = quads[i];
+    const Vec3 nw = q.edge_u.cross(q.edge_v);
+    const double area = nw.norm();
+    const Vec3 nnw = nw / area;
+    const Vec3 n = R * nnw;
+    const Vec3 o = T_cam_world * q.origin;
+    const Vec3 a = R * (q.edge_v.cross(nnw) / area);
+    const Vec3 b = R * (nnw.cross(q.edge_u) / area);
+    CamQuad& c = cq[i];
+    for (int k = 0; k < 3; ++k) {
+      c.n[k] = static_cast<float>(n[k]);
+      c.o[k] = static_cast<float>(o[k]);
+      c.a[k] = static_cast<float>(a[k]);
+      c.b[k] = static_cast<float>(b[k]);
+    }
+    c.on = static_cast<float>(o.dot(n));
+    c.id = static_cast<int>(i);
+    c.texels_per_m = static_cast<float>(std::sqrt(q.du.norm() / q.edge_u.norm() * q.dv.norm() / q.edge_v.norm()));
+    const Vec3 centre = o + 0.5 * R * (q.edge_u + q.edge_v);
+    const double radius = 0.5 * std::max((q.edge_u + q.edge_v).norm(), (q.edge_u - q.edge_v).norm()) * 1.0001 + 1e-6;
+    const double dist = centre.norm();
+    c.contains_camera = dist <= radius;
+    if (!c.contains_camera) {
+      const Vec3 u = centre / dist;
+      const double ext = std::asin(radius / dist);
+      for (int k = 0; k < 3; ++k) c.dir[k] = static_cast<float>(u[k]);
+      c.cos_ext = static_cast<float>(std::cos(ext));
+      c.sin_ext = static_cast<float>(std::sin(ext));
+      c.ext = static_cast<float>(ext);
+    }
+    if (o.dot(n) < 0) front.push_back(static_cast<int>(i));
+  }
+
+  const int ntiles = static_cast<int>(tiles_.size());
+  std::vector<std::vector<int>> cand(static_cast<size_t>(ntiles));
+  const CamQuad* Q = cq.data();
+  tbb::parallel_for(0, ntiles, [&](int ti) {
+    const Tile& tile = tiles_[static_cast<size_t>(ti)];
+    std::vector<int>& list = cand[static_cast<size_t>(ti)];
+    const float sin_half = std::sin(tile.half);
+    for (int qi : front) {
+      const CamQuad& q = Q[qi];
+      if (!q.contains_camera) {
+        // angle(axis, dir) <= half + ext  <=>  cos(angle) >= cos(half + ext)  (when half + ext < pi)
+        const float cos_sum = tile.cos_half * q.cos_ext - sin_half * q.sin_ext;
+        const bool wide = tile.half + q.ext >= 3.14159f;
+        if (!wide && dot3(tile.axis, q.dir) < cos_sum) continue;
+      }
+      list.push_back(qi);
+    }
+    for (int y = tile.y0; y < tile.y1; ++y) {
+      float* irr = irradiance.ptr<float>(y);
+      int* id = ids.ptr<int>(y);
+      float* tt = tmat.ptr<float>(y);
+      for (int x = tile.x0; x < tile.x1; ++x) {
+        const float* d = camera_.ray(x, y);
+        const Sample s = castRay(d, Q, list.data(), static_cast<int>(list.size()));
+        irr[x] = shade(scene_, Q, s, camera_.pixelAngle(x, y));
+        id[x] = s.quad;
+        tt[x] = s.quad >= 0 ? s.t * d[2] : 0.f;
+      }
+    }
+  });
+
+  if (edge_antialiasing) {
+    // Pixels whose 4-neighbours see another quad: average 4 rotated-grid sub-pixel rays.
+    static const float kOff[4][2] = {{0.125f, 0.375f}, {0.375f, -0.125f}, {-0.125f, -0.375f}, {-0.375f, 0.125f}};
+    cv::Mat out = irradiance.clone();
+    tbb::parallel_for(0, ntiles, [&](int ti) {
+      const Tile& tile = tiles_[static_cast<size_t>(ti)];
+      const std::vector<int>& list = cand[static_cast<size_t>(ti)];
+      for (int y = tile.y0; y < tile.y1; ++y) {
+        const int* id = ids.ptr<int>(y);
+        const int* up = ids.ptr<int>(std::max(0, y - 1));
+        const int* dn = ids.ptr<int>(std::min(h - 1, y + 1));
+        float* o = out.ptr<float>(y);
+        for (int x = tile.x0; x < tile.x1; ++x) {
+          const int c = id[x];
+          if (up[x] == c && dn[x] == c && id[std::max(0, x - 1)] == c && id[std::min(w - 1, x + 1)] == c) continue;
+          float acc = 0.f;
+          for (const auto& off : kOff) {
+            // Sub-pixel ray by bilinear interpolation of the ray table (the distortion is smooth).
+            const float fx = std::clamp(x + off[0], 0.f, static_cast<float>(w - 1));
+            const float fy = std::clamp(y + off[1], 0.f, static_cast<float>(h - 1));
+            const int x0 = std::min(static_cast<int>(fx), w - 2), y0 = std::min(static_cast<int>(fy), h - 2);
+            const float ax = fx - x0, ay = fy - y0;
+            const float* r00 = camera_.ray(x0, y0);
+            const float* r10 = camera_.ray(x0 + 1, y0);
+            const float* r01 = camera_.ray(x0, y0 + 1);
+            const float* r11 = camera_.ray(x0 + 1, y0 + 1);
+            float d[3];
+            for (int k = 0; k < 3; ++k)
+              d[k] = (1 - ay) * ((1 - ax) * r00[k] + ax * r10[k]) + ay * ((1 - ax) * r01[k] + ax * r11[k]);
+            const float inv = 1.f / std::sqrt(dot3(d, d));
+            for (float& e : d) e *= inv;
+            const Sample s = castRay(d, Q, list.data(), static_cast<int>(list.size()));
+            acc += shade(scene_, Q, s, camera_.pixelAngle(x, y));
+          }
+          o[x] = 0.25f * acc;
+        }
+      }
+    });
+    irradiance = out;
+  }
+  if (depth) *depth = tmat;
+  if (quad_id) *quad_id = ids;
+}
+
+cv::Mat Renderer::vignette(double strength) const {
+  const int w = camera_.width(), h = camera_.height();
+  cv::Mat v(h, w, CV_32F);
+  const double cx = camera_.options().cx, cy = camera_.options().cy;
+  const double rmax2 = std::max({cx * cx + cy * cy, (w - 1 - cx) * (w - 1 - cx) + cy * cy,
+                                 cx * cx + (h - 1 - cy) * (h - 1 - cy),
+                                 (w - 1 - cx) * (w - 1 - cx) + (h - 1 - cy) * (h - 1 - cy)});
+  for (int y = 0; y < h; ++y) {
+    float* p = v.ptr<float>(y);
+    for (int x = 0; x < w; ++x) {
+      const double r2 = ((x - cx) * (x - cx) + (y - cy) * (y - cy)) / rmax2;
+      p[x] = static_cast<float>(1.0 - strength * (0.6 * r2 + 0.4 * r2 * r2));
+    }
+  }
+  return v;
+}
+
+cv::Mat Renderer::formImage(const cv::Mat& irradiance, const RealismOptions& re, double exposure,
+                            uint64_t noise_seed) const {
+  const int w = irradiance.cols, h = irradiance.rows;
+  cv::Mat img(h, w, CV_8U);
+  cv::Mat vig;
+  if (re.vignetting > 0) vig = vignette(re.vignetting);
+  const bool linear = re.gamma == 1.0;
+  const float inv_gamma = static_cast<float>(1.0 / re.gamma);
+  tbb::parallel_for(0, h, [&](int y) {
+    Rng rng(Rng::mix(noise_seed, static_cast<uint64_t>(y)));
+    const float* e = irradiance.ptr<float>(y);
+    const float* v = vig.empty() ? nullptr : vig.ptr<float>(y);
+    uint8_t* out = img.ptr<uint8_t>(y);
+    for (int x = 0; x < w; ++x) {
+      float b = static_cast<float>(exposure) * e[x] * (v ? v[x] : 1.f);
+      b = std::clamp(b, 0.f, 1.f);
+      if (!linear) b = std::pow(b, inv_gamma);
+      float g = 255.f * b;
+      if (re.noise_sigma > 0) g += static_cast<float>(re.noise_sigma * rng.normal());
+      out[x] = static_cast<uint8_t>(std::clamp(std::lround(g), 0L, 255L));
+    }
+  });
+  return img;
+}
+
+RenderedFrame Renderer::render(const SE3& T_world_cam, const RealismOptions& re, double exposure,
+                               uint64_t noise_seed, const std::vector<SE3>& blur_poses) const {
+  RenderedFrame f;
+  renderIrradiance(T_world_cam, f.irradiance, &f.depth, &f.quad_id, re.edge_antialiasing);
+  if (!blur_poses.empty()) {
+    cv::Mat acc(f.irradiance.size(), CV_32F, cv::Scalar(0));
+    cv::Mat irr;
+    for (const SE3& T : blur_poses) {
+      renderIrradiance(T, irr, nullptr, nullptr, re.edge_antialiasing);
+      acc += irr;
+    }
+    f.irradiance = acc / static_cast<double>(blur_poses.size());
+  }
+  f.exposure = exposure;
+  f.image = formImage(f.irradiance, re, exposure, noise_seed);
+  return f;
+}
+
+RenderedFrame Renderer::render(const SE3& T_world_cam) const {
+  return render(T_world_cam, RealismOptions{}, 1.0, 0);
+}
+
+}  // namespace dsmloop::synth

@@ -1,0 +1,374 @@
+// Procedural, natural-image-like textures and their mip pyramids.
+#include <algorithm>
+#include <cmath>
+#include <functional>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+
+#include "dsmloop/synth/scene.h"
+#include "dsmloop/util/error.h"
+#include "rng.h"
+
+namespace dsmloop::synth {
+
+namespace {
+
+bool isPowerOfTwo(int n) { return n > 0 && (n & (n - 1)) == 0; }
+
+inline float fade(float t) { return t * t * t * (t * (t * 6.f - 15.f) + 10.f); }
+
+/// One octave of periodic value noise (values in [-1, 1]) with cells of cell_x x cell_y texels,
+/// added with weight `amp` into `img` (CV_32F, size x size; cells must divide size).
+void addValueNoise(cv::Mat& img, int cell_x, int cell_y, float amp, Rng& rng) {
+  const int n = img.cols;
+  const int px = std::max(1, n / cell_x), py = std::max(1, n / cell_y);
+  std::vector<float> lattice(static_cast<size_t>(px) * py);
+  for (float& v : lattice) v = static_cast<float>(rng.uniform(-1.0, 1.0));
+  std::vector<int> ix0(n), ix1(n);
+  std::vector<float> wx(n);
+  const float cx = static_cast<float>(n) / px, cy = static_cast<float>(n) / py;
+  for (int x = 0; x < n; ++x) {
+    const float f = (x + 0.5f) / cx;
+    const int i = static_cast<int>(std::floor(f));
+    ix0[x] = ((i % px) + px) % px;
+    ix1[x] = (ix0[x] + 1) % px;
+    wx[x] = fade(f - i);
+  }
+  for (int y = 0; y < n; ++y) {
+    const float f = (y + 0.5f) / cy;
+    const int j = static_cast<int>(std::floor(f));
+    const int j0 = ((j % py) + py) % py, j1 = (j0 + 1) % py;
+    const float wy = fade(f - j);
+    const float* r0 = &lattice[static_cast<size_t>(j0) * px];
+    const float* r1 = &lattice[static_cast<size_t>(j1) * px];
+    float* out = img.ptr<float>(y);
+    for (int x = 0; x < n; ++x) {
+      const float a = r0[ix0[x]] + wx[x] * (r0[ix1[x]] - r0[ix0[x]]);
+      const float b = r1[ix0[x]] + wx[x] * (r1[ix1[x]] - r1[ix0[x]]);
+      out[x] += amp * (a + wy * (b - a));
+    }
+  }
+}
+
+/// Fractal (1/f-like) noise: octaves from `largest` texels down to 2; amplitude ~ cell^hurst.
+/// Normalised to a standard deviation of about 1. `aniso` stretches cells along x.
+cv::Mat fractalNoise(int n, int largest, double hurst, Rng& rng, int aniso = 1) {
+  cv::Mat img(n, n, CV_32F, cv::Scalar(0));
+  double var = 0;
+  for (int cell = std::min(largest, n); cell >= 2; cell /= 2) {
+    const float amp = static_cast<float>(std::pow(cell / static_cast<double>(largest), hurst));
+    addValueNoise(img, std::min(n, cell * aniso), cell, amp, rng);
+    var += amp * amp / 3.0 * 0.45;  // variance of the interpolated lattice, roughly
+  }
+  img *= static_cast<float>(1.0 / std::sqrt(std::max(var, 1e-9)));
+  return img;
+}
+
+/// Draws a shape at the 9 wrapped positions so that textures tile without seams.
+void drawWrapped(cv::Mat& img, const std::function<void(cv::Mat&, cv::Point)>& draw) {
+  const int n = img.cols;
+  for (int dy = -1; dy <= 1; ++dy)
+    for (int dx = -1; dx <= 1; ++dx) draw(img, cv::Point(dx * n, dy * n));
+}
+
+double logUniform(Rng& rng, double lo, double hi) { return lo * std::pow(hi / lo, rng.uniform()); }
+
+/// Random shapes with sharp edges and corners, sizes spread over scales [smin, smax] texels.
+void addShapes(cv::Mat& img, int count, double smin, double smax, double vlo, double vhi, Rng& rng,
+               const cv::Mat* fill_noise = nullptr) {
+  const int n = img.cols;
+  for (int i = 0; i < count; ++i) {
+    const double size = logUniform(rng, smin, smax);
+    const cv::Point2f c(static_cast<float>(rng.uniform(0, n)), static_cast<float>(rng.uniform(0, n)));
+    const double value = rng.uniform(vlo, vhi);
+    const int kind = rng.integer(0, 9);
+    const bool textured = fill_noise != nullptr && rng.chance(0.3);
+    cv::Mat mask;
+    if (textured) mask = cv::Mat(n, n, CV_8U, cv::Scalar(0));
+    cv::Mat& target = textured ? mask : img;
+    const cv::Scalar col = textured ? cv::Scalar(255) : cv::Scalar(value);
+    if (kind <= 3) {  // rectangle, axis-aligned or rotated
+      const float angle = rng.chance(0.6) ? 0.f : static_cast<float>(rng.uniform(0, 180));
+      const cv::RotatedRect rr(c, cv::Size2f(static_cast<float>(size), static_cast<float>(size * rng.uniform(0.2, 1.0))), angle);
+      cv::Point2f pts[4];
+      rr.points(pts);
+      drawWrapped(target, [&](cv::Mat& m, cv::Point off) {
+        std::vector<cv::Point> p;
+        for (const auto& q : pts) p.emplace_back(cvRound(q.x) + off.x, cvRound(q.y) + off.y);
+        cv::fillConvexPoly(m, p, col, cv::LINE_8);
+      });
+    } else if (kind <= 5) {  // blob (disc or ellipse)
+      const cv::Size axes(std::max(1, cvRound(size / 2)), std::max(1, cvRound(size / 2 * rng.uniform(0.4, 1.0))));
+      const double angle = rng.uniform(0, 180);
+      drawWrapped(target, [&](cv::Mat& m, cv::Point off) {
+        cv::ellipse(m, cv::Point(cvRound(c.x), cvRound(c.y)) + off, axes, angle, 0, 360, col, cv::FILLED, cv::LINE_8);
+      });
+    } else if (kind <= 7) {  // triangle / quadrilateral
+      const int k = rng.integer(3, 4);
+      std::vector<cv::Point> p;
+      for (int j = 0; j < k; ++j) {
+        const double a = 2 * M_PI * (j + rng.uniform(0, 0.7)) / k;
+        const double r = size * 0.5 * rng.uniform(0.5, 1.0);
+        p.emplace_back(cvRound(c.x + r * std::cos(a)), cvRound(c.y + r * std::sin(a)));
+      }
+      drawWrapped(target, [&](cv::Mat& m, cv::Point off) {
+        std::vector<cv::Point> q = p;
+        for (auto& e : q) e += off;
+        cv::fillPoly(m, std::vector<std::vector<cv::Point>>{q}, col, cv::LINE_8);
+      });
+    } else {  // stroke
+      const double a = rng.uniform(0, M_PI);
+      const cv::Point d(cvRound(std::cos(a) * size), cvRound(std::sin(a) * size));
+      const int thick = rng.integer(1, 4);
+      drawWrapped(target, [&](cv::Mat& m, cv::Point off) {
+        const cv::Point p0(cvRound(c.x) + off.x, cvRound(c.y) + off.y);
+        cv::line(m, p0, p0 + d, col, thick, cv::LINE_8);
+      });
+    }
+    if (textured) {
+      const float base = static_cast<float>(value), amp = static_cast<float>(rng.uniform(0.05, 0.2));
+      for (int y = 0; y < n; ++y) {
+        const uint8_t* mk = mask.ptr<uint8_t>(y);
+        const float* nz = fill_noise->ptr<float>(y);
+        float* out = img.ptr<float>(y);
+        for (int x = 0; x < n; ++x)
+          if (mk[x]) out[x] = base + amp * nz[x];
+      }
+    }
+  }
+}
+
+/// Rows of short dark bars, like lines of text.
+void addTextBlock(cv::Mat& img, cv::Rect area, Rng& rng, double ink) {
+  const int line_h = std::max(3, area.height / rng.integer(6, 14));
+  for (int y = area.y + line_h / 2; y + line_h / 2 < area.y + area.height; y += line_h) {
+    int x = area.x + rng.integer(0, std::max(1, line_h));
+    while (x < area.x + area.width - 2) {
+      const int w = rng.integer(std::max(2, line_h / 2), std::max(3, line_h * 3));
+      const int xe = std::min(x + w, area.x + area.width);
+      cv::rectangle(img, cv::Rect(x, y - line_h / 4, std::max(1, xe - x), std::max(1, line_h / 2)),
+                    cv::Scalar(ink), cv::FILLED);
+      x = xe + std::max(2, line_h / 2);
+    }
+  }
+}
+
+void clamp01(cv::Mat& img) { cv::min(cv::max(img, 0.03), 0.97, img); }
+
+cv::Mat makeClutter(int n, Rng& rng) {
+  cv::Mat noise = fractalNoise(n, n / 4, 0.9, rng);
+  cv::Mat fine = fractalNoise(n, 16, 0.5, rng);
+  cv::Mat img = 0.5 + 0.13 * noise;
+  addShapes(img, n * n / 2500, 4, n / 6.0, 0.08, 0.92, rng, &fine);
+  // Weakly textured patches (painted surfaces).
+  for (int i = 0; i < 4; ++i) {
+    const int w = rng.integer(n / 10, n / 4), h = rng.integer(n / 10, n / 4);
+    const int x = rng.integer(0, n - w), y = rng.integer(0, n - h);
+    cv::Mat roi = img(cv::Rect(x, y, w, h));
+    roi = rng.uniform(0.3, 0.8) + 0.01 * fine(cv::Rect(x, y, w, h));
+  }
+  addShapes(img, n * n / 4000, 2, 16, 0.05, 0.95, rng);
+  clamp01(img);
+  return img;
+}
+
+cv::Mat makeWall(int n, Rng& rng) {
+  cv::Mat img = rng.uniform(0.5, 0.72) + 0.035 * fractalNoise(n, n / 2, 1.0, rng) +
+                0.012 * fractalNoise(n, 8, 0.3, rng);
+  cv::Mat fine = fractalNoise(n, 32, 0.6, rng);
+  // Stains and patches with soft, low-contrast edges.
+  cv::Mat stains(n, n, CV_32F, cv::Scalar(0));
+  addShapes(stains, 25, n / 40.0, n / 8.0, -0.06, 0.06, rng);
+  cv::GaussianBlur(stains, stains, cv::Size(0, 0), 3.0, 3.0, cv::BORDER_REFLECT);
+  img += stains;
+  // Framed pictures, notices, switches: sharp structure at a few places.
+  const int frames = rng.integer(3, 6);
+  const cv::Mat picture_noise = fractalNoise(n, n / 8, 0.8, rng);
+  for (int i = 0; i < frames; ++i) {
+    const int w = rng.integer(n / 14, n / 5), h = rng.integer(n / 14, n / 5);
+    const int x = rng.integer(2, n - w - 2), y = rng.integer(2, n - h - 2);
+    const double frame_v = rng.chance(0.5) ? rng.uniform(0.05, 0.25) : rng.uniform(0.75, 0.95);
+    cv::rectangle(img, cv::Rect(x, y, w, h), cv::Scalar(frame_v), cv::FILLED);
+    const int b = std::max(2, std::min(w, h) / 12);
+    cv::Rect inner(x + b, y + b, w - 2 * b, h - 2 * b);
+    cv::Mat sub = img(inner);
+    if (rng.chance(0.5)) {
+      sub = rng.uniform(0.8, 0.95);
+      addTextBlock(img, cv::Rect(inner.x + b, inner.y + b, inner.width - 2 * b, inner.height - 2 * b), rng, rng.uniform(0.05, 0.3));
+    } else {
+      cv::Mat content = rng.uniform(0.3, 0.7) + 0.18 * picture_noise(inner);
+      content.copyTo(sub);
+      addShapes(sub, 10 + inner.area() / 2000, 3, std::max(4.0, inner.width / 2.5), 0.05, 0.95, rng, nullptr);
+    }
+  }
+  for (int i = 0; i < 8; ++i) {  // switches, sockets, small marks
+    const int s = rng.integer(6, 18);
+    const int x = rng.integer(0, n - s), y = rng.integer(0, n - s);
+    cv::rectangle(img, cv::Rect(x, y, s, s + rng.integer(0, s)), cv::Scalar(rng.uniform(0.1, 0.95)), cv::FILLED);
+  }
+  // A few long edges (shelves, cables, mouldings).
+  for (int i = 0; i < 3; ++i) {
+    const int y = rng.integer(0, n - 1);
+    const int th = rng.integer(1, 6);
+    const double v = rng.uniform(0.15, 0.9);
+    drawWrapped(img, [&](cv::Mat& m, cv::Point off) {
+      cv::line(m, cv::Point(off.x, y + off.y), cv::Point(n + off.x, y + off.y), cv::Scalar(v), th);
+    });
+  }
+  img += 0.02 * fine;
+  clamp01(img);
+  return img;
+}
+
+cv::Mat makeFloor(int n, Rng& rng) {
+  cv::Mat noise = fractalNoise(n, n / 2, 0.9, rng);
+  cv::Mat fine = fractalNoise(n, 16, 0.4, rng);
+  cv::Mat img(n, n, CV_32F);
+  const int tiles = 1 << rng.integer(2, 3);  // 4 or 8 tiles per texture side
+  const int t = n / tiles;
+  const double grout = rng.uniform(0.1, 0.25);
+  const double base = rng.uniform(0.3, 0.55);
+  std::vector<double> tile_v(static_cast<size_t>(tiles * tiles));
+  for (double& v : tile_v) v = base + rng.uniform(-0.12, 0.12);
+  const int gw = std::max(2, t / 40);
+  for (int y = 0; y < n; ++y) {
+    float* out = img.ptr<float>(y);
+    const float* nz = noise.ptr<float>(y);
+    const float* fn = fine.ptr<float>(y);
+    for (int x = 0; x < n; ++x) {
+      const bool g = (x % t) < gw || (y % t) < gw;
+      const double v = g ? grout : tile_v[static_cast<size_t>((y / t) * tiles + x / t)];
+      out[x] = static_cast<float>(v + 0.07 * nz[x] + 0.05 * fn[x]);
+    }
+  }
+  addShapes(img, 40, 3, n / 12.0, 0.05, 0.7, rng, &fine);  // dirt, marks, small objects
+  clamp01(img);
+  return img;
+}
+
+cv::Mat makeWood(int n, Rng& rng) {
+  cv::Mat grain = fractalNoise(n, n / 8, 0.7, rng, 8);
+  cv::Mat fine = fractalNoise(n, 8, 0.5, rng);
+  cv::Mat img(n, n, CV_32F);
+  const int planks = 1 << rng.integer(3, 4);
+  const int ph = n / planks;
+  std::vector<double> pv(static_cast<size_t>(planks));
+  std::vector<int> seam(static_cast<size_t>(planks));
+  for (int i = 0; i < planks; ++i) {
+    pv[static_cast<size_t>(i)] = rng.uniform(0.3, 0.6);
+    seam[static_cast<size_t>(i)] = rng.integer(0, n - 1);
+  }
+  for (int y = 0; y < n; ++y) {
+    const int p = y / ph;
+    float* out = img.ptr<float>(y);
+    const float* gr = grain.ptr<float>(y);
+    const float* fn = fine.ptr<float>(y);
+    for (int x = 0; x < n; ++x) {
+      const bool edge = (y % ph) < 2 || std::abs(x - seam[static_cast<size_t>(p)]) < 2;
+      out[x] = static_cast<float>(edge ? 0.12 : pv[static_cast<size_t>(p)] + 0.1 * gr[x] + 0.03 * fn[x]);
+    }
+  }
+  addShapes(img, 12, 3, n / 20.0, 0.1, 0.5, rng);  // knots
+  clamp01(img);
+  return img;
+}
+
+cv::Mat makeCeiling(int n, Rng& rng) {
+  cv::Mat img = rng.uniform(0.7, 0.85) + 0.015 * fractalNoise(n, n / 2, 1.0, rng) +
+                0.01 * fractalNoise(n, 8, 0.3, rng);
+  const int panels = 1 << rng.integer(2, 3);
+  const int p = n / panels;
+  const double line_v = rng.uniform(0.45, 0.6);
+  for (int i = 0; i < panels; ++i) {
+    cv::rectangle(img, cv::Rect(i * p, 0, 2, n), cv::Scalar(line_v), cv::FILLED);
+    cv::rectangle(img, cv::Rect(0, i * p, n, 2), cv::Scalar(line_v), cv::FILLED);
+  }
+  for (int i = 0; i < 10; ++i) {  // vents, sprinklers, detectors
+    const int r = rng.integer(3, 10);
+    cv::circle(img, cv::Point(rng.integer(r, n - r), rng.integer(r, n - r)), r, cv::Scalar(rng.uniform(0.2, 0.5)), cv::FILLED);
+  }
+  clamp01(img);
+  return img;
+}
+
+cv::Mat makePoster(int n, Rng& rng) {
+  cv::Mat fine = fractalNoise(n, 16, 0.5, rng);
+  cv::Mat img = rng.uniform(0.2, 0.8) + 0.2 * fractalNoise(n, n / 2, 0.9, rng);
+  addShapes(img, 60, n / 40.0, n / 3.0, 0.03, 0.97, rng, &fine);
+  const int bw = n / 10;
+  addTextBlock(img, cv::Rect(bw, n - 3 * bw, n - 2 * bw, 2 * bw), rng, rng.uniform(0.02, 0.2));
+  clamp01(img);
+  return img;
+}
+
+}  // namespace
+
+Texture Texture::fromImage(const cv::Mat& image, int size) {
+  if (!isPowerOfTwo(size)) throw InputError("synth texture: size must be a power of two");
+  if (image.empty()) throw InputError("synth texture: empty image");
+  cv::Mat f;
+  if (image.depth() == CV_8U) image.convertTo(f, CV_32F, 1.0 / 255.0);
+  else image.convertTo(f, CV_32F);
+  if (f.channels() != 1) cv::cvtColor(f, f, cv::COLOR_BGR2GRAY);
+  if (f.cols != size || f.rows != size) cv::resize(f, f, cv::Size(size, size), 0, 0, cv::INTER_AREA);
+  Texture t;
+  t.levels_.push_back(f);
+  while (t.levels_.back().cols > 1) {
+    const cv::Mat& prev = t.levels_.back();
+    const int h = prev.cols / 2;
+    cv::Mat next(h, h, CV_32F);
+    for (int y = 0; y < h; ++y) {
+      const float* a = prev.ptr<float>(2 * y);
+      const float* b = prev.ptr<float>(2 * y + 1);
+      float* o = next.ptr<float>(y);
+      for (int x = 0; x < h; ++x) o[x] = 0.25f * (a[2 * x] + a[2 * x + 1] + b[2 * x] + b[2 * x + 1]);
+    }
+    t.levels_.push_back(next);
+  }
+  return t;
+}
+
+float Texture::sampleLevel(float u, float v, int level) const {
+  const cv::Mat& m = levels_[static_cast<size_t>(level)];
+  const int n = m.cols, mask = n - 1;
+  const float scale = 1.0f / static_cast<float>(1 << level);
+  const float x = u * scale - 0.5f, y = v * scale - 0.5f;
+  const float xf = std::floor(x), yf = std::floor(y);
+  const float ax = x - xf, ay = y - yf;
+  const int x0 = static_cast<int>(xf) & mask, y0 = static_cast<int>(yf) & mask;
+  const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
+  const float* r0 = m.ptr<float>(y0);
+  const float* r1 = m.ptr<float>(y1);
+  const float a = r0[x0] + ax * (r0[x1] - r0[x0]);
+  const float b = r1[x0] + ax * (r1[x1] - r1[x0]);
+  return a + ay * (b - a);
+}
+
+float Texture::sample(float u, float v, float lod) const {
+  const int top = static_cast<int>(levels_.size()) - 1;
+  if (lod <= 0.f) return sampleLevel(u, v, 0);
+  if (lod >= static_cast<float>(top)) return sampleLevel(u, v, top);
+  const int l0 = static_cast<int>(lod);
+  const float f = lod - static_cast<float>(l0);
+  const float a = sampleLevel(u, v, l0);
+  const float b = sampleLevel(u, v, l0 + 1);
+  return a + f * (b - a);
+}
+
+Texture makeProceduralTexture(TextureStyle style, uint64_t seed, int size) {
+  if (!isPowerOfTwo(size) || size < 64) throw InputError("synth texture: size must be a power of two >= 64");
+  Rng rng(Rng::mix(seed, static_cast<uint64_t>(style) + 101));
+  cv::Mat img;
+  switch (style) {
+    case TextureStyle::Clutter: img = makeClutter(size, rng); break;
+    case TextureStyle::Wall: img = makeWall(size, rng); break;
+    case TextureStyle::Floor: img = makeFloor(size, rng); break;
+    case TextureStyle::Ceiling: img = makeCeiling(size, rng); break;
+    case TextureStyle::Wood: img = makeWood(size, rng); break;
+    case TextureStyle::Poster: img = makePoster(size, rng); break;
+  }
+  return Texture::fromImage(img, size);
+}
+
+}  // namespace dsmloop::synth
