@@ -303,9 +303,11 @@ bool System::bootstrap(const InitResult& init) {
     }
   }
   stats_.frames_tracked = static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [](const FrameRecord& f) { return f.tracked; }));
+  // The previous frame, assuming constant motion from the first keyframe to the second.
+  const double n_steps = static_cast<double>(std::max<size_t>(2, pending_.size()) - 1);
   pending_.clear();
   T_last_ref_ = SE3();
-  T_prev_ref_ = kf1.T_world_cam.inverse() * kf0.T_world_cam;
+  T_prev_ref_ = SE3::exp((kf0.T_world_cam.inverse() * kf1.T_world_cam).log() / n_steps);
   have_motion_ = false;
   last_a_ = last_b_ = 0;
   return true;
@@ -399,9 +401,9 @@ void System::track(const ImagePyramid& pyr, const cv::Mat& image, size_t index, 
       k.candidates.shrink_to_fit();
     }
   }
-  const SE3 T_new_old = kf.T_world_cam.inverse() * ref.T_world_cam;
+  // Re-express the previous frame relative to the new reference (the new keyframe is the last frame).
+  T_prev_ref_ = T_prev_ref_ * (ref.T_world_cam.inverse() * kf.T_world_cam);
   T_last_ref_ = SE3();
-  T_prev_ref_ = T_new_old * T_prev_ref_;
   last_a_ = 0;
   last_b_ = 0;
   setTrackingReference(kf);
