@@ -117,7 +117,7 @@ std::optional<StreamFrame> FrameStream::next() {
     }
     cv_.notify_all();
     if (!f.corrupt) return f;
-    spdlog::warn("skipping frame {} ({}): {}", f.index, f.name, f.error);
+    spdlog::warn("{} frame {} ({}): {}", options_.return_corrupt ? "corrupt" : "skipping corrupt", f.index, f.name, f.error);
     if (options_.return_corrupt) return f;
   }
 }
