@@ -8,7 +8,7 @@ any true revisit at all), prints a markdown table per file and draws one precisi
   precision(t) = correct top candidates with score >= t / queries whose top candidate has score >= t
   recall(t)    = correct top candidates with score >= t / queries with a true revisit in the database
 
-usage: place_pr.py --out PNG [--score raw|normalised] LABEL=CSV [LABEL=CSV ...]
+usage: place_pr.py --out PNG [--score raw|normalised] [--title TEXT] LABEL=CSV [LABEL=CSV ...]
 """
 import argparse
 import csv
@@ -49,7 +49,7 @@ def sweep(rows, key):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", required=True)
-    ap.add_argument("--score", default="normalised", choices=["raw", "normalised"])
+    ap.add_argument("--score", default="raw", choices=["raw", "normalised"])
     ap.add_argument("--title", default="Place recognition: top candidate")
     ap.add_argument("inputs", nargs="+")
     a = ap.parse_args()
@@ -64,16 +64,14 @@ def main():
         print(f"### {label}\n\n{meta}; {len(rows)} queries, {n_pos} with a true revisit; score = {a.score}\n")
         print("| threshold | candidates kept | correct | precision | recall |")
         print("|---:|---:|---:|---:|---:|")
-        best_r_at_p1 = 0.0
-        for t, p, r, n, tp in curve:
-            if p >= 0.999:
-                best_r_at_p1 = max(best_r_at_p1, r)
+        best_r_at_p1 = max([r for t, p, r, n, tp in curve if p >= 0.999] + [0.0])
+        best_r_at_p09 = max([r for t, p, r, n, tp in curve if p >= 0.9] + [0.0])
         # A readable subset of the thresholds: ~10 evenly spaced rows of the sweep.
         step = max(1, len(curve) // 10)
         shown = curve[::step] + ([curve[-1]] if (len(curve) - 1) % step else [])
         for t, p, r, n, tp in shown:
             print(f"| {t:.3f} | {n} | {tp} | {p:.3f} | {r:.3f} |")
-        print(f"\nrecall at precision 1.0: {best_r_at_p1:.3f}\n")
+        print(f"\nrecall at precision 1.0: {best_r_at_p1:.3f}; at precision >= 0.9: {best_r_at_p09:.3f}\n")
         plt.plot([c[2] for c in curve], [c[1] for c in curve], marker=".", label=label)
     plt.xlabel("recall")
     plt.ylabel("precision")
