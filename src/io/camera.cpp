@@ -345,6 +345,12 @@ Undistorter::Undistorter(const CameraCalibration& calib, const UndistortOptions&
       }
     }
   }
+  // cv::remap with float maps and bilinear interpolation converts them to fixed point (1/32 px)
+  // internally, tile by tile; converting once here gives the same result, faster.
+  cv::Mat fixed_xy, fixed_a;
+  cv::convertMaps(map_x_, map_y_, fixed_xy, fixed_a, CV_16SC2, false);
+  map_x_ = fixed_xy;
+  map_y_ = fixed_a;
 }
 
 cv::Mat Undistorter::undistort(const cv::Mat& distorted) const {

@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include <cmath>
 #include <filesystem>
@@ -269,10 +270,23 @@ TEST(Undistorter, ResamplesAKnownPattern) {
       for (int u = 2; u < out.cols - 2; u += 3)
         max_err = std::max(max_err, std::abs(out.at<float>(v, u) - pattern(und.output().unproject(Vec2(u, v)))));
     EXPECT_LT(max_err, 1.0) << toString(c.model);
-    // 8-bit input gives 8-bit output.
+    // 8-bit input gives 8-bit output, the same as cv::remap with float maps built here.
     cv::Mat in8;
     in.convertTo(in8, CV_8U);
-    EXPECT_EQ(und.undistort(in8).type(), CV_8U);
+    const cv::Mat out8 = und.undistort(in8);
+    EXPECT_EQ(out8.type(), CV_8U);
+    cv::Mat mx(out.rows, out.cols, CV_32F), my(out.rows, out.cols, CV_32F);
+    for (int v = 0; v < out.rows; ++v)
+      for (int u = 0; u < out.cols; ++u) {
+        const Vec2 s = c.projectDistorted(und.output().unproject(Vec2(u, v)));
+        mx.at<float>(v, u) = static_cast<float>(s.x());
+        my.at<float>(v, u) = static_cast<float>(s.y());
+      }
+    cv::Mat ref8, ref32;
+    cv::remap(in8, ref8, mx, my, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
+    cv::remap(in, ref32, mx, my, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar(0));
+    EXPECT_EQ(cv::norm(out8, ref8, cv::NORM_INF), 0.0) << toString(c.model);
+    EXPECT_LT(cv::norm(out, ref32, cv::NORM_INF), 1e-3) << toString(c.model);
   }
 }
 
