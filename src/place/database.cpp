@@ -16,6 +16,7 @@ void PlaceQueryOptions::check() const {
 }
 
 void KeyframeDatabase::add(KeyframeId id, const BowVector& bow) {
+  if (id < 0) throw std::invalid_argument("KeyframeDatabase::add: negative keyframe id " + std::to_string(id));
   std::lock_guard<std::mutex> lock(mutex_);
   if (id_slot_.count(id)) throw std::invalid_argument("KeyframeDatabase::add: keyframe " + std::to_string(id) + " already present");
   const uint32_t slot = static_cast<uint32_t>(slot_id_.size());

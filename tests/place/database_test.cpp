@@ -75,6 +75,7 @@ TEST(KeyframeDatabase, NormalisationThresholdsAndRemoval) {
   db.add(2, {{1, 0.5f}, {2, 0.5f}});
   db.add(3, {{5, 1.0f}});
   EXPECT_THROW(db.add(2, {{0, 1.f}}), std::invalid_argument);
+  EXPECT_THROW(db.add(-1, {{0, 1.f}}), std::invalid_argument);
   const BowVector q{{0, 0.25f}, {1, 0.25f}, {2, 0.5f}};
   PlaceQueryOptions opt;
   opt.top_n = 10;

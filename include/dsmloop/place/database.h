@@ -40,7 +40,7 @@ struct PlaceCandidate {
 
 class KeyframeDatabase {
  public:
-  /// Adds a keyframe; throws std::invalid_argument when the id is already present.
+  /// Adds a keyframe; throws std::invalid_argument for a negative id or one already present.
   void add(KeyframeId id, const BowVector& bow);
   /// Removes a keyframe (e.g. culled by the mapper); no-op when absent.
   void remove(KeyframeId id);
