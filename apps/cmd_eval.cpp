@@ -22,7 +22,7 @@ struct EvalCliArgs {
   std::string metric = "both";
   std::string config;
   std::string json_out, aligned_out, errors_out;
-  bool allow_duplicates = false;
+  bool strict_stamps = false;
   EvalOptions options;
 };
 
@@ -90,9 +90,18 @@ int runEval(const EvalCliArgs& a) {
     throw InputError("--metric '" + a.metric + "': expected ape, rpe or both");
 
   TrajectoryReadOptions read_options;
-  read_options.allow_duplicate_timestamps = a.allow_duplicates;
+  read_options.allow_duplicate_timestamps = !a.strict_stamps;
   const Trajectory ref = readTrajectory(a.ref_path, parseTrajectoryFormat(a.ref_format), read_options);
   const Trajectory est = readTrajectory(a.est_path, parseTrajectoryFormat(a.est_format), read_options);
+  for (const auto& [path, traj] : {std::pair{&a.ref_path, &ref}, std::pair{&a.est_path, &est}}) {
+    size_t repeated = 0;
+    for (size_t i = 1; i < traj->size(); ++i) repeated += traj->t_ns[i] == traj->t_ns[i - 1];
+    if (repeated)
+      std::fprintf(stderr,
+                   "dsmloop: warning: %s: %zu repeated timestamps (accepted as evo does: association uses the "
+                   "first pose of equal stamps; --strict-stamps refuses them)\n",
+                   path->c_str(), repeated);
+  }
   EvalResult r = evaluate(ref, est, options);
 
   std::string out = fmt::format("reference: {} ({} poses)\nestimate:  {} ({} poses)\nassociated pairs: {}\n",
@@ -156,8 +165,8 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
       ->capture_default_str();
   cmd->add_option("--delta", args->options.delta, "RPE pair distance [frames]")->capture_default_str();
   cmd->add_flag("--all-pairs", args->options.all_pairs, "RPE: use all pairs, not only consecutive ones");
-  cmd->add_flag("--allow-duplicate-stamps", args->allow_duplicates,
-                "accept repeated timestamps in the files (evo does; they are refused by default)");
+  cmd->add_flag("--strict-stamps", args->strict_stamps,
+                "refuse files with repeated timestamps (by default they are accepted with a warning, as evo does)");
   cmd->add_option("--config", args->config, "YAML file with eval options (its values override the flags)");
   cmd->add_option("--json", args->json_out, "write the results as JSON");
   cmd->add_option("--save-aligned", args->aligned_out, "write the associated, aligned estimate (TUM)");

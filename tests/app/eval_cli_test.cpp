@@ -103,6 +103,27 @@ TEST_F(EvalCli, JsonAndAlignedOutput) {
   EXPECT_GT(nlohmann::json::parse(g)["ape"]["rmse"].get<double>(), 1.0);
 }
 
+TEST_F(EvalCli, ConfigFileOverridesFlags) {
+  std::string ref, est;
+  for (int i = 0; i < 10; ++i) {
+    ref += fmt(i, 0.1 * i, 0.02 * i * i, 0.0);
+    est += fmt(i, 0.1 * i + 5, 0.02 * i * i, 0.0);
+  }
+  const std::string rp = write("ref.txt", ref), ep = write("est.txt", est);
+  const std::string json = (dir_ / "r.json").string();
+  const std::string cfg = write("eval.yaml", "eval:\n  align: true\n  delta: 2\n");
+  const RunResult r = run("eval " + rp + " " + ep + " --config " + cfg + " --json " + json);
+  ASSERT_EQ(r.code, 0) << r.out;
+  std::ifstream f(json);
+  const nlohmann::json j = nlohmann::json::parse(f);
+  EXPECT_LT(j["ape"]["rmse"].get<double>(), 1e-9);  // aligned, so the 5 m offset is gone
+  EXPECT_EQ(j["rpe"]["count"], 4);                  // pairs (0,2) (2,4) (4,6) (6,8)
+  const std::string typo = write("typo.yaml", "allign: true\n");
+  const RunResult t = run("eval " + rp + " " + ep + " --config " + typo);
+  EXPECT_EQ(t.code, 2) << t.out;
+  EXPECT_NE(t.out.find("allign"), std::string::npos) << t.out;
+}
+
 TEST_F(EvalCli, AgreesWithEvoOnItsTestData) {
   const std::string d = std::string(DSMLOOP_SHARED_DATA) + "/reference/evo/";
   if (!fs::exists(d + "freiburg1_xyz-groundtruth.txt")) GTEST_SKIP() << "shared data absent: " << d;
@@ -115,10 +136,11 @@ TEST_F(EvalCli, AgreesWithEvoOnItsTestData) {
   EXPECT_EQ(j["ape"]["count"], 32);
   EXPECT_NEAR(j["ape"]["rmse"].get<double>(), 0.009754581898685104, 1e-12);
   EXPECT_NEAR(j["rpe"]["rmse"].get<double>(), 0.013834917845973996, 1e-12);
-  // V102.txt repeats a timestamp: refused by default, accepted on request (as evo does)
-  EXPECT_EQ(run("eval " + d + "V102_groundtruth.csv " + d + "V102.txt").code, 2);
-  const RunResult v = run("eval " + d + "V102_groundtruth.csv " + d + "V102.txt -as --allow-duplicate-stamps --json " + json);
+  // V102.txt repeats a timestamp: accepted with a warning (as evo does), refused with --strict-stamps
+  EXPECT_EQ(run("eval " + d + "V102_groundtruth.csv " + d + "V102.txt --strict-stamps").code, 2);
+  const RunResult v = run("eval " + d + "V102_groundtruth.csv " + d + "V102.txt -as --json " + json);
   ASSERT_EQ(v.code, 0) << v.out;
+  EXPECT_NE(v.out.find("V102.txt: 4 repeated timestamps"), std::string::npos) << v.out;
   std::ifstream g(json);
   EXPECT_NEAR(nlohmann::json::parse(g)["ape"]["rmse"].get<double>(), 0.08384138804295288, 1e-10);
 }
