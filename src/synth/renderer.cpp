@@ -3,6 +3,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <limits>
 
@@ -39,6 +40,11 @@ struct CamQuad {
   float b[3];    // dual vector: r = (p - o) . b
   float texels_per_m;
   int id;
+  // material
+  float uv0[2], du[2], dv[2];
+  float gain, offset;
+  const Texture* tex;
+  Scene::LightMapView lm;
   // bounding sphere as seen from the camera: unit direction and angular radius
   float dir[3];
   float cos_ext, sin_ext, ext;
@@ -71,15 +77,38 @@ inline Sample castRay(const float* d, const CamQuad* quads, const int* cand, int
   return best;
 }
 
-inline float shade(const Scene& scene, const CamQuad* quads, const Sample& h, float pixel_angle) {
+/// log2 with a quadratic mantissa fit (error < 0.005; only used to pick mip levels).
+inline float fastLog2(float x) {
+  const uint32_t bits = std::bit_cast<uint32_t>(x);
+  const int e = static_cast<int>((bits >> 23) & 255u) - 127;
+  const float f = std::bit_cast<float>((bits & 0x7FFFFFu) | 0x3F800000u) - 1.f;  // mantissa - 1, [0, 1)
+  return static_cast<float>(e) + f * (1.3465557f - 0.3465557f * f);
+}
+
+inline float lightAt(const Scene::LightMapView& lm, float s, float r) {
+  const float x = std::min(std::max(s, 0.f), 1.f) * static_cast<float>(lm.nu);
+  const float y = std::min(std::max(r, 0.f), 1.f) * static_cast<float>(lm.nv);
+  const int x0 = std::min(static_cast<int>(x), lm.nu - 1), y0 = std::min(static_cast<int>(y), lm.nv - 1);
+  const float ax = x - static_cast<float>(x0), ay = y - static_cast<float>(y0);
+  const float* r0 = lm.v + static_cast<size_t>(y0) * (lm.nu + 1);
+  const float* r1 = r0 + (lm.nu + 1);
+  const float a = r0[x0] + ax * (r0[x0 + 1] - r0[x0]);
+  const float b = r1[x0] + ax * (r1[x0 + 1] - r1[x0]);
+  return a + ay * (b - a);
+}
+
+inline float shade(const CamQuad* quads, const Sample& h, float pixel_angle) {
   if (h.quad < 0) return 0.f;
   const CamQuad& q = quads[h.quad];
   // Footprint of the pixel on the surface in texels: isotropic compromise between the minor
   // (t * angle) and major (t * angle / cos) axes of the footprint ellipse.
   const float cosi = std::max(-h.denom, 0.02f);
   const float fp = h.t * pixel_angle * q.texels_per_m / std::sqrt(cosi);
-  const float lod = fp > 1.f ? std::log2(fp) : 0.f;
-  return scene.albedo(q.id, h.s, h.r, lod) * scene.shading(q.id, h.s, h.r);
+  const float lod = fp > 1.f ? fastLog2(fp) : 0.f;
+  const float u = q.uv0[0] + h.s * q.du[0] + h.r * q.dv[0];
+  const float v = q.uv0[1] + h.s * q.du[1] + h.r * q.dv[1];
+  const float albedo = q.offset + q.gain * q.tex->sample(u, v, lod);
+  return albedo * lightAt(q.lm, h.s, h.r);
 }
 }  // namespace
 
@@ -147,6 +176,15 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
       c.b[k] = static_cast<float>(b[k]);
     }
     c.on = static_cast<float>(o.dot(n));
+    for (int k = 0; k < 2; ++k) {
+      c.uv0[k] = static_cast<float>(q.uv0[k]);
+      c.du[k] = static_cast<float>(q.du[k]);
+      c.dv[k] = static_cast<float>(q.dv[k]);
+    }
+    c.gain = q.albedo_gain;
+    c.offset = q.albedo_offset;
+    c.tex = &scene_.textures()[static_cast<size_t>(q.texture)];
+    c.lm = scene_.lightMap(static_cast<int>(i));
     c.id = static_cast<int>(i);
     c.texels_per_m = static_cast<float>(std::sqrt(q.du.norm() / q.edge_u.norm() * q.dv.norm() / q.edge_v.norm()));
     const Vec3 centre = o + 0.5 * R * (q.edge_u + q.edge_v);
@@ -188,7 +226,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
       for (int x = tile.x0; x < tile.x1; ++x) {
         const float* d = camera_.ray(x, y);
         const Sample s = castRay(d, Q, list.data(), static_cast<int>(list.size()));
-        irr[x] = shade(scene_, Q, s, camera_.pixelAngle(x, y));
+        irr[x] = shade(Q, s, camera_.pixelAngle(x, y));
         id[x] = s.quad;
         tt[x] = s.quad >= 0 ? s.t * d[2] : 0.f;
       }
@@ -227,7 +265,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
             const float inv = 1.f / std::sqrt(dot3(d, d));
             for (float& e : d) e *= inv;
             const Sample s = castRay(d, Q, list.data(), static_cast<int>(list.size()));
-            acc += shade(scene_, Q, s, camera_.pixelAngle(x, y));
+            acc += shade(Q, s, camera_.pixelAngle(x, y));
           }
           o[x] = 0.25f * acc;
         }

@@ -12,6 +12,9 @@
 
 namespace dsmloop::synth {
 
+/// Large surfaces are split into pieces of at most this size (tighter culling per image tile).
+constexpr double kPieceM = 1.0;
+
 // ---------------------------------------------------------------------------------------------
 // Scene
 
@@ -95,7 +98,7 @@ int Scene::addBox(const Vec3& lo, const Vec3& hi, int texture, double texel_m, u
     q.albedo_offset = offset;
     q.object = object;
     randomMapping(q, texel_m, tex_size, rng);
-    addQuadSplit(q, 2.0);
+    addQuadSplit(q, kPieceM);
   }
   return object;
 }
@@ -126,26 +129,6 @@ void Scene::finalize(double cell_m) {
             static_cast<float>(shadingAt(q.point(static_cast<double>(k) / lm.nu, static_cast<double>(j) / lm.nv), n));
   }
   finalized_ = true;
-}
-
-float Scene::shading(int qi, float s, float r) const {
-  const LightMap& lm = lightmaps_[static_cast<size_t>(qi)];
-  const float x = std::clamp(s, 0.f, 1.f) * static_cast<float>(lm.nu);
-  const float y = std::clamp(r, 0.f, 1.f) * static_cast<float>(lm.nv);
-  const int x0 = std::min(static_cast<int>(x), lm.nu - 1), y0 = std::min(static_cast<int>(y), lm.nv - 1);
-  const float ax = x - static_cast<float>(x0), ay = y - static_cast<float>(y0);
-  const float* r0 = &lm.v[static_cast<size_t>(y0) * (lm.nu + 1)];
-  const float* r1 = r0 + (lm.nu + 1);
-  const float a = r0[x0] + ax * (r0[x0 + 1] - r0[x0]);
-  const float b = r1[x0] + ax * (r1[x0 + 1] - r1[x0]);
-  return a + ay * (b - a);
-}
-
-float Scene::albedo(int qi, float s, float r, float lod) const {
-  const Quad& q = quads_[static_cast<size_t>(qi)];
-  const float u = static_cast<float>(q.uv0.x() + s * q.du.x() + r * q.dv.x());
-  const float v = static_cast<float>(q.uv0.y() + s * q.du.y() + r * q.dv.y());
-  return q.albedo_offset + q.albedo_gain * textures_[static_cast<size_t>(q.texture)].sample(u, v, lod);
 }
 
 std::optional<Hit> Scene::intersect(const Vec3& origin, const Vec3& dir, double t_min) const {
@@ -362,7 +345,7 @@ void buildRoom(Scene& scene, const SceneOptions& o, uint64_t seed) {
     randomMapping(q, o.texel_m, n, rng);
     q.du = Eigen::Vector2d(q.edge_u.norm() / o.texel_m, 0);  // walls stay upright
     q.dv = Eigen::Vector2d(0, -q.edge_v.norm() / o.texel_m);
-    scene.addQuadSplit(q, 2.0);
+    scene.addQuadSplit(q, kPieceM);
   };
   wall({X, -Y}, {-X, -Y}, tx.walls[0]);  // south, facing +y
   wall({-X, Y}, {X, Y}, tx.walls[1]);    // north, facing -y
@@ -372,11 +355,11 @@ void buildRoom(Scene& scene, const SceneOptions& o, uint64_t seed) {
     Quad f = flatQuad(-X, X, -Y, Y, 0, true);
     f.texture = tx.floor;
     randomMapping(f, o.texel_m * 1.5, n, rng);
-    scene.addQuadSplit(f, 2.0);
+    scene.addQuadSplit(f, kPieceM);
     Quad c = flatQuad(-X, X, -Y, Y, H, false);
     c.texture = tx.ceiling;
     randomMapping(c, o.texel_m * 1.5, n, rng);
-    scene.addQuadSplit(c, 2.0);
+    scene.addQuadSplit(c, kPieceM);
   }
   auto box = [&](Vec3 lo, Vec3 hi, int tex, float gain = 1.f, float off = 0.f) {
     scene.addBox(lo, hi, tex, o.texel_m, rng.next(), true, gain, off);
@@ -441,7 +424,7 @@ void buildRing(Scene& scene, const SceneOptions& o, uint64_t seed, bool aliasing
   for (int side = 0; side < 4; ++side) {
     const double ang = side * M_PI / 2;
     const Mat3 R = Eigen::AngleAxisd(ang, up).toRotationMatrix();
-    auto add = [&](Quad q, double split = 2.0) { scene.addQuadSplit(rotated(q, R), split); };
+    auto add = [&](Quad q, double split = kPieceM) { scene.addQuadSplit(rotated(q, R), split); };
     auto addBoxRot = [&](Vec3 lo, Vec3 hi, int tex, uint64_t uvs, float gain = 1.f, float off = 0.f) {
       // Boxes are axis-aligned in the side frame; a quarter-turn keeps them axis-aligned.
       const Vec3 a = R * lo, b = R * hi;
@@ -494,7 +477,7 @@ void buildRing(Scene& scene, const SceneOptions& o, uint64_t seed, bool aliasing
         door.texture = tx.wood;
         door.albedo_gain = static_cast<float>(rng.uniform(0.5, 1.0));
         randomMapping(door, o.texel_m, n, rng);
-        add(door, 3.0);
+        add(door);
         Quad plate = wallQuad({door_x + 1.25, -A + 0.01}, {door_x + 1.0, -A + 0.01}, 1.45, 1.6);
         plate.texture = plates[static_cast<size_t>(plate_i++ % plates.size())];
         posterMapping(plate, 128);

@@ -326,34 +326,38 @@ Texture Texture::fromImage(const cv::Mat& image, int size) {
     }
     t.levels_.push_back(next);
   }
+  t.buildBlocked();
   return t;
 }
 
-float Texture::sampleLevel(float u, float v, int level) const {
-  const cv::Mat& m = levels_[static_cast<size_t>(level)];
-  const int n = m.cols, mask = n - 1;
-  const float scale = 1.0f / static_cast<float>(1 << level);
-  const float x = u * scale - 0.5f, y = v * scale - 0.5f;
-  const float xf = std::floor(x), yf = std::floor(y);
-  const float ax = x - xf, ay = y - yf;
-  const int x0 = static_cast<int>(xf) & mask, y0 = static_cast<int>(yf) & mask;
-  const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
-  const float* r0 = m.ptr<float>(y0);
-  const float* r1 = m.ptr<float>(y1);
-  const float a = r0[x0] + ax * (r0[x1] - r0[x0]);
-  const float b = r1[x0] + ax * (r1[x1] - r1[x0]);
-  return a + ay * (b - a);
+void Texture::buildBlocked() {
+  blocked_.clear();
+  for (const cv::Mat& m : levels_) {
+    const int n = m.cols;
+    Level L;
+    L.mask = static_cast<unsigned>(n - 1);
+    L.blocked = n >= 8;
+    L.row_shift = L.blocked ? static_cast<unsigned>(std::log2(n / 8) + 0.5) : 0;
+    std::vector<float> b(static_cast<size_t>(n) * n);
+    for (int y = 0; y < n; ++y)
+      for (int x = 0; x < n; ++x) b[L.index(static_cast<unsigned>(x), static_cast<unsigned>(y))] = m.at<float>(y, x);
+    blocked_.push_back(std::move(b));
+  }
+  relink();
 }
 
-float Texture::sample(float u, float v, float lod) const {
-  const int top = static_cast<int>(levels_.size()) - 1;
-  if (lod <= 0.f) return sampleLevel(u, v, 0);
-  if (lod >= static_cast<float>(top)) return sampleLevel(u, v, top);
-  const int l0 = static_cast<int>(lod);
-  const float f = lod - static_cast<float>(l0);
-  const float a = sampleLevel(u, v, l0);
-  const float b = sampleLevel(u, v, l0 + 1);
-  return a + f * (b - a);
+void Texture::relink() {
+  info_.clear();
+  for (size_t i = 0; i < levels_.size() && i < blocked_.size(); ++i) {
+    const int n = levels_[i].cols;
+    Level L;
+    L.mask = static_cast<unsigned>(n - 1);
+    L.blocked = n >= 8;
+    L.row_shift = L.blocked ? static_cast<unsigned>(std::log2(n / 8) + 0.5) : 0;
+    L.scale = 1.0f / static_cast<float>(1u << i);
+    L.data = blocked_[i].data();
+    info_.push_back(L);
+  }
 }
 
 Texture makeProceduralTexture(TextureStyle style, uint64_t seed, int size) {

@@ -2,6 +2,7 @@
 // Scenes of the synthetic renderer: textured one-sided parallelograms ("quads": walls, floors,
 // box faces, posters) lit by point lights whose (view-independent, Lambertian) shading is baked
 // into a per-quad light map. Ray casting against quads is exact; textures are mip-mapped.
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -18,19 +19,76 @@ namespace dsmloop::synth {
 class Texture {
  public:
   Texture() = default;
+  Texture(const Texture& o) : levels_(o.levels_), blocked_(o.blocked_) { relink(); }
+  Texture(Texture&& o) noexcept : levels_(std::move(o.levels_)), blocked_(std::move(o.blocked_)) { relink(); }
+  Texture& operator=(const Texture& o) {
+    levels_ = o.levels_;
+    blocked_ = o.blocked_;
+    relink();
+    return *this;
+  }
+  Texture& operator=(Texture&& o) noexcept {
+    levels_ = std::move(o.levels_);
+    blocked_ = std::move(o.blocked_);
+    relink();
+    return *this;
+  }
   /// From a CV_32F (values in [0, 1]) or CV_8U image; resized to `size` x `size` (power of two).
   static Texture fromImage(const cv::Mat& image, int size);
   int size() const { return levels_.empty() ? 0 : levels_[0].cols; }
   int levels() const { return static_cast<int>(levels_.size()); }
+  /// Level i as an image (CV_32F).
   const cv::Mat& level(int i) const { return levels_[static_cast<size_t>(i)]; }
   /// Trilinear sample at (u, v) in level-0 texel units (texel i covers [i, i+1)); `lod` = log2 of
   /// the footprint in level-0 texels (clamped to the pyramid).
-  float sample(float u, float v, float lod) const;
-  /// Bilinear sample of one level.
-  float sampleLevel(float u, float v, int level) const;
+  float sample(float u, float v, float lod) const {
+    const int top = static_cast<int>(levels_.size()) - 1;
+    if (lod <= 0.f) return sampleLevel(u, v, 0);
+    if (lod >= static_cast<float>(top)) return sampleLevel(u, v, top);
+    const int l0 = static_cast<int>(lod);
+    const float f = lod - static_cast<float>(l0);
+    const float a = sampleLevel(u, v, l0);
+    return a + f * (sampleLevel(u, v, l0 + 1) - a);
+  }
+  /// Bilinear sample of one level (wrap-around).
+  float sampleLevel(float u, float v, int level) const {
+    const Level& L = info_[static_cast<size_t>(level)];
+    const float x = u * L.scale - 0.5f, y = v * L.scale - 0.5f;
+    const int xi = floorToInt(x), yi = floorToInt(y);
+    const float ax = x - static_cast<float>(xi), ay = y - static_cast<float>(yi);
+    const unsigned x0 = static_cast<unsigned>(xi) & L.mask, y0 = static_cast<unsigned>(yi) & L.mask;
+    const unsigned x1 = (x0 + 1) & L.mask, y1 = (y0 + 1) & L.mask;
+    const float* d = L.data;
+    const float v00 = d[L.index(x0, y0)], v10 = d[L.index(x1, y0)];
+    const float v01 = d[L.index(x0, y1)], v11 = d[L.index(x1, y1)];
+    const float a = v00 + ax * (v10 - v00);
+    const float b = v01 + ax * (v11 - v01);
+    return a + ay * (b - a);
+  }
+  static int floorToInt(float x) {
+    const int i = static_cast<int>(x);
+    return i - (x < static_cast<float>(i) ? 1 : 0);
+  }
 
  private:
-  std::vector<cv::Mat> levels_;  // CV_32F, level 0 first
+  /// Texels of levels >= 8 x 8 are stored in 8x8 blocks (cache- and TLB-friendly in every
+  /// direction); smaller levels row by row.
+  struct Level {
+    const float* data = nullptr;
+    unsigned mask = 0;        // size - 1
+    unsigned row_shift = 0;   // log2(size / 8) for blocked levels
+    bool blocked = false;
+    float scale = 1.f;        // 2^-level
+    size_t index(unsigned x, unsigned y) const {
+      if (!blocked) return static_cast<size_t>(y) * (mask + 1) + x;
+      return ((static_cast<size_t>(y >> 3) << row_shift) + (x >> 3)) * 64 + ((y & 7u) << 3) + (x & 7u);
+    }
+  };
+  void buildBlocked();
+  void relink();  // info_ from levels_ / blocked_
+  std::vector<cv::Mat> levels_;               // CV_32F, level 0 first
+  std::vector<std::vector<float>> blocked_;   // the same texels, in the layout of info_
+  std::vector<Level> info_;
 };
 
 enum class TextureStyle { Clutter, Wall, Floor, Ceiling, Wood, Poster };
@@ -98,11 +156,35 @@ class Scene {
   const std::vector<PointLight>& lights() const { return lights_; }
 
   /// Shading (irradiance factor) at parameters (s, r) of quad `q`, from the light map.
-  float shading(int q, float s, float r) const;
+  float shading(int qi, float s, float r) const {
+    const LightMap& lm = lightmaps_[static_cast<size_t>(qi)];
+    const float x = std::min(std::max(s, 0.f), 1.f) * static_cast<float>(lm.nu);
+    const float y = std::min(std::max(r, 0.f), 1.f) * static_cast<float>(lm.nv);
+    const int x0 = std::min(static_cast<int>(x), lm.nu - 1), y0 = std::min(static_cast<int>(y), lm.nv - 1);
+    const float ax = x - static_cast<float>(x0), ay = y - static_cast<float>(y0);
+    const float* r0 = &lm.v[static_cast<size_t>(y0) * (lm.nu + 1)];
+    const float* r1 = r0 + (lm.nu + 1);
+    const float a = r0[x0] + ax * (r0[x0 + 1] - r0[x0]);
+    const float b = r1[x0] + ax * (r1[x0 + 1] - r1[x0]);
+    return a + ay * (b - a);
+  }
+  struct LightMapView {
+    int nu, nv;
+    const float* v;  // (nu + 1) x (nv + 1), row r = 0..nv
+  };
+  LightMapView lightMap(int qi) const {
+    const LightMap& lm = lightmaps_[static_cast<size_t>(qi)];
+    return {lm.nu, lm.nv, lm.v.data()};
+  }
   /// Exact shading at a world point with normal n (what the light map samples).
   double shadingAt(const Vec3& p, const Vec3& n) const;
   /// Albedo (texture * gain + offset) at parameters (s, r) of quad `q` with mip level `lod`.
-  float albedo(int q, float s, float r, float lod) const;
+  float albedo(int qi, float s, float r, float lod) const {
+    const Quad& q = quads_[static_cast<size_t>(qi)];
+    const float u = static_cast<float>(q.uv0.x() + s * q.du.x() + r * q.dv.x());
+    const float v = static_cast<float>(q.uv0.y() + s * q.du.y() + r * q.dv.y());
+    return q.albedo_offset + q.albedo_gain * textures_[static_cast<size_t>(q.texture)].sample(u, v, lod);
+  }
 
   /// Brute-force nearest hit over all quads (front faces only, t > t_min); for tests and checks.
   std::optional<Hit> intersect(const Vec3& origin, const Vec3& dir, double t_min = 1e-9) const;

@@ -1,0 +1,78 @@
+// Speed of the synthetic renderer: scene construction, rendering (irradiance + image formation)
+// and rendering + PNG encoding, per scene, at the default EuRoC resolution (752x480).
+//   build/bench/synth_bench [--frames N] [--threads T] [--scene NAME] [--realistic]
+#include <fmt/format.h>
+#include <tbb/global_control.h>
+#include <tbb/parallel_for.h>
+
+#include <cstdio>
+#include <ctime>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "dsmloop/synth/synth.h"
+#include "dsmloop/util/timer.h"
+
+using namespace dsmloop;
+using namespace dsmloop::synth;
+
+int main(int argc, char** argv) {
+  int frames = 200, threads = 2;
+  std::vector<std::string> scenes = {"room", "corridor", "aliasing"};
+  bool realistic = false;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--frames") && i + 1 < argc) frames = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) threads = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--scene") && i + 1 < argc) scenes = {argv[++i]};
+    else if (!std::strcmp(argv[i], "--realistic")) realistic = true;
+    else {
+      std::fprintf(stderr, "usage: synth_bench [--frames N] [--threads T] [--scene NAME] [--realistic]\n");
+      return 2;
+    }
+  }
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(threads));
+  std::printf("threads %d, frames %d, %s camera\n", threads, frames, realistic ? "realistic" : "ideal");
+  std::printf("%-9s %10s %14s %14s %14s %16s\n", "scene", "build [s]", "render [fps]", "frame [ms]",
+              "cpu/frame [ms]", "render+png [fps]");
+  for (const std::string& name : scenes) {
+    SynthOptions o;
+    o.scene.name = name;
+    o.trajectory.name = name == "room" ? "figure8" : "corridor_laps";
+    o.frames = frames;
+    if (realistic) {
+      o.realism.auto_exposure = true;
+      o.realism.vignetting = 0.35;
+      o.realism.gamma = 1.8;
+      o.realism.noise_sigma = 1.5;
+      o.realism.motion_blur_samples = 5;
+    }
+    Timer tb;
+    Synthesizer s(o);
+    const double build_s = tb.elapsedMs() / 1000;
+    // Rendering only: frames one after the other (each parallel over its tiles).
+    Timer tr;
+    const std::clock_t c0 = std::clock();
+    double checksum = 0;
+    for (size_t k = 0; k < s.size(); ++k) checksum += cv::mean(s.renderFrame(k).image)[0];
+    const double render_s = tr.elapsedMs() / 1000;
+    const double cpu_ms = 1000.0 * static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC / frames;
+    // Rendering + PNG encoding (in memory, level 1), frames in parallel chunks as renderDataset does.
+    Timer tp;
+    std::vector<size_t> bytes(s.size());
+    for (size_t first = 0; first < s.size(); first += 8) {
+      const size_t last = std::min(s.size(), first + 8);
+      tbb::parallel_for(first, last, [&](size_t k) {
+        std::vector<uint8_t> buf;
+        cv::imencode(".png", s.renderFrame(k).image, buf, {cv::IMWRITE_PNG_COMPRESSION, 1});
+        bytes[k] = buf.size();
+      });
+    }
+    const double png_s = tp.elapsedMs() / 1000;
+    std::printf("%-9s %10.2f %14.1f %14.2f %14.2f %16.1f   (mean grey %.1f)\n", name.c_str(), build_s,
+                frames / render_s, 1000 * render_s / frames, cpu_ms, frames / png_s, checksum / frames);
+  }
+  return 0;
+}
