@@ -88,6 +88,33 @@ std::vector<Keyframe*> System::window() {
   return w;
 }
 
+std::vector<Keyframe*> System::covisible(const Keyframe& newest, const std::vector<Keyframe*>& temporal) {
+  std::vector<std::pair<double, Keyframe*>> scored;
+  if (options_.covisible_keyframes == 0) return {};
+  const SE3 T_new_world = newest.T_world_cam.inverse();
+  const Vec3 dir_new = newest.T_world_cam.rotation().col(2);
+  for (size_t i = 0; i < map_.size(); ++i) {
+    Keyframe& k = map_.keyframe(i);
+    if (k.segment != segment_ || k.points.empty()) continue;
+    if (std::find(temporal.begin(), temporal.end(), &k) != temporal.end()) continue;
+    if (k.T_world_cam.rotation().col(2).dot(dir_new) < 0.5) continue;  // more than 60 degrees apart
+    const SE3 T_nk = T_new_world * k.T_world_cam;
+    int seen = 0, n = 0;
+    for (size_t j = 0; j < k.points.size(); j += 4) {
+      const MapPoint& p = k.points[j];
+      ++n;
+      const Vec3 X = T_nk * (cam_.unproject(Vec2(p.u, p.v)) / p.idepth);
+      if (X.z() > 1e-3 && cam_.inImage(cam_.project(X), 8)) ++seen;
+    }
+    const double ratio = n ? static_cast<double>(seen) / n : 0.0;
+    if (ratio >= options_.covisible_min_ratio) scored.push_back({ratio, &k});
+  }
+  std::stable_sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
+  std::vector<Keyframe*> out;
+  for (size_t i = 0; i < scored.size() && static_cast<int>(out.size()) < options_.covisible_keyframes; ++i) out.push_back(scored[i].second);
+  return out;
+}
+
 Keyframe& System::createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
                                  const SE3& T_world_cam, const AffineLight& light) {
   auto kf = std::make_unique<Keyframe>();
@@ -210,6 +237,11 @@ void System::optimiseWindow() {
   Timer t;
   std::vector<Keyframe*> win = window();
   for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i == 0);
+  const std::vector<Keyframe*> cov = covisible(*win.back(), win);
+  for (Keyframe* k : cov) {
+    k->fixed = true;
+    win.push_back(k);
+  }
   const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba);
   spdlog::debug("BA: {} kfs, {} points, rms {:.2f} -> {:.2f}, {} outliers", win.size(), rep.points, rep.initial_rms,
                 rep.final_rms, rep.outliers_removed);
@@ -224,7 +256,9 @@ void System::optimiseWindow() {
 void System::setTrackingReference(Keyframe& ref) {
   std::vector<ReferencePoint> pts;
   const SE3 T_ref_world = ref.T_world_cam.inverse();
-  for (Keyframe* host : window()) {
+  std::vector<Keyframe*> hosts = window();
+  for (Keyframe* k : covisible(ref, hosts)) hosts.push_back(k);
+  for (Keyframe* host : hosts) {
     const SE3 T_rh = T_ref_world * host->T_world_cam;
     for (const MapPoint& p : host->points) {
       if (p.outlier) continue;

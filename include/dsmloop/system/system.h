@@ -46,6 +46,8 @@ struct SystemOptions {
   InitializerOptions init;
   KeyframeOptions keyframe;
   int window_size = 7;              ///< keyframes in the temporal window
+  int covisible_keyframes = 3;      ///< older keyframes of the map added to the window when covisible (LMCW)
+  double covisible_min_ratio = 0.3; ///< share of an old keyframe's points seen by the newest one
   int active_points = 2500;         ///< active points wanted in the window
   double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
   bool corners = true;              ///< FAST corners in the point selection
@@ -55,12 +57,15 @@ struct SystemOptions {
   template <class V>
   void visit(V& v) {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe);
-    v("window_size", window_size); v("active_points", active_points);
+    v("window_size", window_size); v("covisible_keyframes", covisible_keyframes);
+    v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
     v("activate_max_rel_interval", activate_max_rel_interval); v("corners", corners); v("corner", corner); v("seed", seed);
   }
   void check() const {
     tracker.check(); selector.check(); corner.check(); ba.check(); init.check(); keyframe.check();
     requireOption(window_size >= 2 && window_size <= 30, "window_size", "must be in [2, 30]");
+    requireOption(covisible_keyframes >= 0, "covisible_keyframes", "must be >= 0");
+    requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
     requireOption(active_points >= 100, "active_points", "must be >= 100");
     requireOption(activate_max_rel_interval > 0, "activate_max_rel_interval", "must be > 0");
   }
@@ -115,6 +120,9 @@ class System {
   void optimiseWindow();
   void setTrackingReference(Keyframe& ref);
   std::vector<Keyframe*> window();
+  /// Older keyframes of the current segment (outside the temporal window) that see the most of
+  /// `newest`'s view: DSM's covisible part of the Local Map Covisibility Window.
+  std::vector<Keyframe*> covisible(const Keyframe& newest, const std::vector<Keyframe*>& temporal);
 
   PinholeCamera cam_;
   SystemOptions options_;
