@@ -27,19 +27,7 @@ class ZipDataset : public ListDataset {
   cv::Mat loadImage(size_t i) const override {
     const std::string& name = frames_.at(order_.at(i)).file;
     const std::string where = zip_->path() + ":" + name;
-    std::vector<uint8_t> bytes = zip_->read(name);  // throws InputError naming the entry
-    cv::Mat img;
-    try {
-      img = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
-    } catch (const cv::Exception&) {
-      throw InputError(where, "cannot decode image (corrupt?)");
-    }
-    if (img.empty()) throw InputError(where, "cannot decode image (corrupt or not an image)");
-    if (img.cols != calib_.width || img.rows != calib_.height)
-      throw InputError(where, "image is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) +
-                                  ", the calibration says " + std::to_string(calib_.width) + "x" +
-                                  std::to_string(calib_.height));
-    return img;
+    return decodeGreyImage(zip_->read(name), where, calib_.width, calib_.height);  // read() throws naming the entry
   }
 
  private:

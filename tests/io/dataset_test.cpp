@@ -201,6 +201,20 @@ TEST(EurocReader, BadInputsNameTheFile) {
     writeFile(e1 / "mav0/cam0/data/1050000000.png", std::string(buf.begin(), buf.end()));
     expectInputError([&] { ds->loadImage(1); }, {"1050000000.png"});
   }
+  // A truncated JPEG (libjpeg alone would only warn and fill in grey).
+  {
+    std::vector<uint8_t> buf;
+    cv::imencode(".jpg", testImage(32, 24, 5), buf);
+    writeFile(e1 / "mav0/cam0/data/a.jpg", std::string(buf.begin(), buf.end()));
+    buf.resize(buf.size() * 2 / 3);
+    writeFile(e1 / "mav0/cam0/data/b.jpg", std::string(buf.begin(), buf.end()));
+    writeFile(e1 / "mav0/cam0/data/c.jpg", "");
+    writeFile(csv, "1000000000,a.jpg\n1050000000,b.jpg\n1100000000,c.jpg\n");
+    ds = openDataset(e1.string());
+    EXPECT_NEAR(meanOf(ds->loadImage(0)), meanOf(testImage(32, 24, 5)), 3.0);
+    expectInputError([&] { ds->loadImage(1); }, {"b.jpg", "truncated"});
+    expectInputError([&] { ds->loadImage(2); }, {"c.jpg", "empty"});
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
