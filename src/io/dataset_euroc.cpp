@@ -23,6 +23,7 @@ std::unique_ptr<Dataset> openEuroc(const fs::path& root, const DatasetOptions& o
   if (!fs::is_directory(cam)) throw InputError(root.string(), "EuRoC dataset has no " + cam.filename().string() + " folder");
   const fs::path csv = cam / "data.csv";
   if (!fs::is_regular_file(csv)) throw InputError(csv.string(), "no such file");
+  if (!fs::is_directory(cam / "data")) throw InputError((cam / "data").string(), "image folder is missing");
 
   CameraCalibration calib;
   if (!options.calib.empty()) {

@@ -71,8 +71,10 @@ std::unique_ptr<Dataset> openKitti(const fs::path& root, const DatasetOptions& o
     // P_i = K [I | t_i] with t_i = (-fx b, 0, 0) for the right camera: camera i sits at +b on x.
     if (options.camera != 0 && P[0] > 0) baseline = -P[3] / P[0];
     calib.T_body_cam = SE3(Quat::Identity(), Vec3(baseline, 0, 0));  // body = left camera
-    const cv::Mat first = cv::imread(images.front(), cv::IMREAD_GRAYSCALE);
-    if (first.empty()) throw InputError(images.front(), "cannot decode image (corrupt or not an image)");
+    // Image size from the first image that decodes (a corrupt first frame is skipped later).
+    cv::Mat first;
+    for (size_t i = 0; i < images.size() && i < 10 && first.empty(); ++i) first = cv::imread(images[i], cv::IMREAD_GRAYSCALE);
+    if (first.empty()) throw InputError(img_dir.string(), "cannot decode any of the first images (corrupt?)");
     calib.width = first.cols;
     calib.height = first.rows;
     calib.check();

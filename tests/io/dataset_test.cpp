@@ -160,6 +160,10 @@ TEST(EurocReader, BadInputsNameTheFile) {
   o = {};
   o.camera = 1;
   expectInputError([&] { openDataset(e1.string(), o); }, {"cam1"});
+  // Missing image folder.
+  fs::rename(e1 / "mav0/cam0/data", e1 / "mav0/cam0/data_away");
+  expectInputError([&] { openDataset(e1.string()); }, {"data", "image folder is missing"});
+  fs::rename(e1 / "mav0/cam0/data_away", e1 / "mav0/cam0/data");
   // Missing sensor.yaml.
   fs::remove(e1 / "mav0/cam0/sensor.yaml");
   expectInputError([&] { openDataset(e1.string()); }, {"sensor.yaml", "missing"});
@@ -300,6 +304,13 @@ TEST(KittiReader, BadInputs) {
   expectInputError([&] { openDataset(d.path().string()); }, {"calib.txt", "P0"});
   writeFile(d.path() / "calib.txt", "P0: nan 0 0 0 0 1 0 0 0 0 1 0\n");
   expectInputError([&] { openDataset(d.path().string()); }, {"calib.txt"});
+  // A corrupt first image: the size comes from the next one, the frame itself fails on loading.
+  makeKitti(d.path(), 3);
+  writeFile(d.path() / "image_0/000000.png", "broken");
+  auto ds = openDataset(d.path().string());
+  EXPECT_EQ(ds->calibration().width, 40);
+  expectInputError([&] { ds->loadImage(0); }, {"000000.png", "corrupt"});
+  EXPECT_NO_THROW(ds->loadImage(1));
 }
 
 // ---------------------------------------------------------------------------------------------
