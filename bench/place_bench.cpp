@@ -4,7 +4,8 @@
 //       timings: corner extraction, ORB extraction, BoW transform of 1000 descriptors, database
 //       query against 10,000 keyframes.
 //   place_bench pr DATASET --out CSV [--vocab FILE] [--every 5] [--gap 30] [--features corners|orb]
-//                  [--max-dist 0.1] [--max-angle 15]
+//                  [--max-dist 0.1] [--max-angle 15] [--min-score S] [--fast-threshold T]
+//                  [--cell-share F]
 //       place recognition against ground truth: every `every`-th frame is a keyframe; each keyframe
 //       queries the database of keyframes at least `gap` keyframes older; writes one CSV line per
 //       query (top candidate, its scores, whether it is a true revisit); bench/place_pr.py turns
@@ -50,13 +51,15 @@ struct Args {
   std::string mode, dataset, out, vocab, images, features = "corners";
   int every = 5, gap = 30;
   double max_dist = 0.1, max_angle = 15.0;
+  CornerOptions corners;  ///< --min-score, --fast-threshold, --cell-share for experiments
 };
 
 [[noreturn]] void usage() {
   std::fprintf(stderr,
                "usage: place_bench speed [--vocab FILE] [--images DIR]\n"
                "       place_bench pr DATASET --out CSV [--vocab FILE] [--every N] [--gap N]\n"
-               "                  [--features corners|orb] [--max-dist M] [--max-angle DEG]\n");
+               "                  [--features corners|orb] [--max-dist M] [--max-angle DEG]\n"
+               "                  [--min-score S] [--fast-threshold T] [--cell-share F]  (corner options)\n");
   std::exit(2);
 }
 
@@ -78,6 +81,9 @@ Args parse(int argc, char** argv) {
     else if (s == "--gap") a.gap = std::stoi(next());
     else if (s == "--max-dist") a.max_dist = std::stod(next());
     else if (s == "--max-angle") a.max_angle = std::stod(next());
+    else if (s == "--min-score") a.corners.min_score = std::stod(next());
+    else if (s == "--fast-threshold") a.corners.fast_threshold = std::stoi(next());
+    else if (s == "--cell-share") a.corners.max_cell_share = std::stod(next());
     else if (!s.empty() && s[0] != '-' && a.dataset.empty()) a.dataset = s;
     else usage();
   }
@@ -85,13 +91,20 @@ Args parse(int argc, char** argv) {
   if (a.mode == "pr" && (a.dataset.empty() || a.out.empty())) usage();
   if (a.features != "corners" && a.features != "orb") usage();
   if (a.every < 1 || a.gap < 1) usage();
+  try {
+    a.corners.check();
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "place_bench: %s\n", e.what());
+    std::exit(2);
+  }
   return a;
 }
 
-std::vector<OrbDescriptor> featuresOf(const cv::Mat& grey, const std::string& kind) {
+std::vector<OrbDescriptor> featuresOf(const cv::Mat& grey, const std::string& kind,
+                                      const CornerOptions& co = {}) {
   std::vector<OrbDescriptor> d;
   if (kind == "corners") {
-    for (const Corner& c : extractCorners(grey).corners) d.push_back(c.descriptor);
+    for (const Corner& c : extractCorners(grey, co).corners) d.push_back(c.descriptor);
   } else {
     for (const Corner& c : extractOrbFeatures(grey)) d.push_back(c.descriptor);
   }
@@ -252,7 +265,7 @@ int runPr(const Args& a) {
   std::vector<BowVector> bows;
   size_t n_feat = 0;
   for (size_t f : frames) {
-    const auto d = featuresOf(ds->loadImage(f), a.features);
+    const auto d = featuresOf(ds->loadImage(f), a.features, a.corners);
     n_feat += d.size();
     bows.push_back(voc.transform(d));
   }
