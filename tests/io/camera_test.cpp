@@ -396,6 +396,18 @@ TEST(DsoCameraTxt, ReadsRelativeFovAndAbsoluteRadTan) {
   EXPECT_EQ(f.undistort.out_width, 640);
   EXPECT_EQ(f.undistort.alpha, 0);
 
+  // TUM monoVO's wide FOV camera cropped into 640x480: only valid pixels, a sensible focal length.
+  Undistorter u(f.calib, f.undistort);
+  EXPECT_EQ(u.output().width, 640);
+  EXPECT_EQ(u.output().height, 480);
+  for (int x = 0; x < 640; x += 4)
+    for (int y : {0, 479}) {
+      const Vec2 s = u.sourcePixel(Vec2(x, y));
+      EXPECT_TRUE(s.x() >= 0 && s.y() >= 0 && s.x() <= 1279 && s.y() <= 1023) << x << "," << y;
+    }
+  EXPECT_GT(u.output().fx, 100);
+  EXPECT_LT(u.output().fx, f.calib.fx);
+
   writeFile(d / "c2.txt", "RadTan 458.654 457.296 367.215 248.375 -0.28340811 0.07395907 0.00019359 1.76187114e-05\n"
                           "752 480\nfull\n752 480\n");
   f = readDsoCameraTxt((d / "c2.txt").string());
