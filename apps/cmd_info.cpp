@@ -20,6 +20,7 @@ struct InfoArgs {
   std::string path;
   DatasetOptions options;
   bool json = false;
+  bool check = false;
 };
 
 /// Exact decimal seconds of a nanosecond timestamp.
@@ -43,6 +44,16 @@ int runInfo(const InfoArgs& a) {
   const auto gt = ds->groundTruth();
   const PhotometricCalibration& pc = ds->photometric();
   const Vec3 t_bc = c.T_body_cam.translation();
+  // --check: decode every selected image, collect the ones that fail.
+  std::vector<std::string> bad;
+  if (a.check)
+    for (size_t i = 0; i < n; ++i) {
+      try {
+        ds->loadImage(i);
+      } catch (const InputError& e) {
+        bad.push_back(e.what());
+      }
+    }
 
   if (a.json) {
     nlohmann::json j;
@@ -65,6 +76,7 @@ int runInfo(const InfoArgs& a) {
     j["output_camera"] = {{"width", out.width}, {"height", out.height}, {"fx", out.fx}, {"fy", out.fy},
                           {"cx", out.cx},       {"cy", out.cy},         {"identity", und.isIdentity()}};
     j["photometric"] = {{"inverse_response", !pc.inverse_response.empty()}, {"vignette", !pc.vignette.empty()}};
+    if (a.check) j["unreadable_images"] = bad;
     j["ground_truth"] = gt ? nlohmann::json{{"poses", gt->size()}, {"source", ds->groundTruthSource()}}
                            : nlohmann::json(nullptr);
     std::printf("%s\n", j.dump(2).c_str());
@@ -94,6 +106,10 @@ int runInfo(const InfoArgs& a) {
                        out.fx, out.fy, out.cx, out.cy, und.isIdentity() ? " (no undistortion needed)" : " (undistorted)");
   out_s += fmt::format("ground truth:  {}\n", gt ? fmt::format("yes, {} poses ({})", gt->size(), ds->groundTruthSource())
                                                  : std::string("no"));
+  if (a.check) {
+    out_s += fmt::format("images:        {} of {} readable{}\n", n - bad.size(), n, bad.empty() ? "" : ", unreadable:");
+    for (const auto& b : bad) out_s += "  " + b + "\n";
+  }
   std::fputs(out_s.c_str(), stdout);
   return kExitOk;
 }
@@ -114,6 +130,7 @@ const bool registered = registerCommand("info", [](CLI::App& root, int& exit_cod
   cmd->add_option("--fps", args->options.fps, "frame rate for inputs without timestamps (0 = 20 Hz)")
       ->capture_default_str();
   cmd->add_flag("--json", args->json, "print one JSON object instead of text");
+  cmd->add_flag("--check", args->check, "decode every selected image and list the unreadable ones");
   cmd->callback([args, &exit_code]() { exit_code = runInfo(*args); });
 });
 

@@ -99,6 +99,12 @@ TEST(InfoCli, CutsReverseAndJson) {
   // [2, 8) reversed: frames 7, 6, 5, 4.
   EXPECT_NE(r.out.find("first / last:  2350000000.png / 2200000000.png"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("ground truth:  no"), std::string::npos) << r.out;
+  // --check decodes every image and lists the broken one by name.
+  writeFile(d.path() / "seq/mav0/cam0/data/2100000000.png", "broken");
+  r = run("info " + (d.path() / "seq").string() + " --check");
+  ASSERT_EQ(r.code, 0) << r.err;
+  EXPECT_NE(r.out.find("images:        9 of 10 readable, unreadable:\n  "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("2100000000.png: cannot decode"), std::string::npos) << r.out;
   r = run("info " + (d.path() / "seq").string() + " --json --format euroc");
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_EQ(r.out.front(), '{');
