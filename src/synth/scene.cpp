@@ -187,8 +187,8 @@ void SceneOptions::check() const {
   const auto names = sceneNames();
   requireOption(std::find(names.begin(), names.end(), name) != names.end(), "scene.name",
                 "unknown scene '" + name + "' (known: room, corridor, aliasing)");
-  requireOption(texture_size >= 64 && texture_size <= 4096 && (texture_size & (texture_size - 1)) == 0,
-                "scene.texture_size", "must be a power of two in [64, 4096]");
+  requireOption(texture_size >= 256 && texture_size <= 4096 && (texture_size & (texture_size - 1)) == 0,
+                "scene.texture_size", "must be a power of two in [256, 4096]");
   requireOption(std::isfinite(texel_m) && texel_m >= 1e-4 && texel_m <= 0.1, "scene.texel_m",
                 "must be in [0.0001, 0.1]");
 }

@@ -20,6 +20,7 @@
 #include "dsmloop/synth/motion.h"
 #include "dsmloop/synth/renderer.h"
 #include "dsmloop/synth/scene.h"
+#include "dsmloop/util/error.h"
 
 namespace dsmloop::synth {
 
