@@ -163,7 +163,14 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
       ->capture_default_str();
   cmd->add_option("--t-offset", args->options.offset_s, "offset added to the estimate's timestamps [s]")
       ->capture_default_str();
-  cmd->add_option("--delta", args->options.delta, "RPE pair distance [frames]")->capture_default_str();
+  cmd->add_option("--delta", args->options.delta, "RPE pair distance (in --delta-unit)")->capture_default_str();
+  cmd->add_option("--delta-unit", args->options.delta_unit, "f (frames) or m (metres of travelled path)")
+      ->capture_default_str();
+  cmd->add_option("--rel-delta-tol", args->options.rel_delta_tol,
+                  "RPE in metres with --all-pairs: relative tolerance of the path length")
+      ->capture_default_str();
+  cmd->add_flag("--pairs-from-reference", args->options.pairs_from_reference,
+                "RPE in metres: measure the path on the reference, not the estimate");
   cmd->add_flag("--all-pairs", args->options.all_pairs, "RPE: use all pairs, not only consecutive ones");
   cmd->add_flag("--strict-stamps", args->strict_stamps,
                 "refuse files with repeated timestamps (by default they are accepted with a warning, as evo does)");

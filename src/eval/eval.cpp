@@ -62,7 +62,13 @@ void EvalOptions::check() const {
   requireOption(n_to_align == -1 || n_to_align >= 1, "eval.n_to_align", "must be -1 (all) or >= 1");
   requireOption(!(align && align_origin), "eval.align_origin", "cannot be combined with align");
   requireOption(!(correct_scale && align_origin), "eval.align_origin", "cannot be combined with correct_scale");
-  requireOption(delta >= 1, "eval.delta", "must be >= 1 (frames)");
+  requireOption(delta_unit == "f" || delta_unit == "m", "eval.delta_unit", "must be f (frames) or m (metres)");
+  if (delta_unit == "f")
+    requireOption(delta >= 1 && delta <= 1e9 && delta == std::floor(delta), "eval.delta",
+                  "must be an integer >= 1 for frames");
+  else
+    requireOption(std::isfinite(delta) && delta > 0, "eval.delta", "must be > 0 (metres)");
+  requireOption(std::isfinite(rel_delta_tol) && rel_delta_tol >= 0, "eval.rel_delta_tol", "must be >= 0");
   parsePoseRelation(pose_relation);
 }
 
@@ -248,28 +254,94 @@ MetricResult computeApe(const Trajectory& ref, const Trajectory& est, PoseRelati
   return m;
 }
 
-MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation, int delta,
-                        bool all_pairs) {
-  if (ref.size() != est.size()) throw std::invalid_argument("computeRpe: trajectories differ in length");
-  if (delta < 1) throw InputError("RPE: delta must be >= 1");
-  MetricResult m;
-  m.name = "RPE";
-  m.title = metricTitle("RPE", relation) +
-            fmt::format("\nfor delta = {} (frames) using {} pairs", delta, all_pairs ? "all" : "consecutive");
-  m.unit = unitOf(relation);
+IndexPairs rpePairsByFrames(size_t n, int delta, bool all_pairs) {
+  IndexPairs pairs;
+  if (delta < 1) return pairs;
   const size_t d = static_cast<size_t>(delta);
   const size_t step = all_pairs ? 1 : d;
-  for (size_t i = 0; i + d < ref.size(); i += step) {
-    const size_t j = i + d;
-    const SE3 Q_rel = ref.T_world_cam[i].inverse() * ref.T_world_cam[j];
-    const SE3 P_rel = est.T_world_cam[i].inverse() * est.T_world_cam[j];
+  for (size_t i = 0; i + d < n; i += step) pairs.emplace_back(i, i + d);
+  return pairs;
+}
+
+IndexPairs rpePairsByPath(const Trajectory& traj, double delta_m, double tol_m, bool all_pairs) {
+  IndexPairs pairs;
+  const size_t n = traj.size();
+  if (n < 2) return pairs;
+  const auto pos = [&](size_t i) -> const Vec3& { return traj.T_world_cam[i].translation(); };
+  if (!all_pairs) {
+    std::vector<size_t> ids;
+    double path = 0.0;
+    for (size_t i = 0; i < n; ++i) {
+      if (i > 0) path += (pos(i) - pos(i - 1)).norm();
+      if (path >= delta_m) {
+        ids.push_back(i);
+        path = 0.0;
+      }
+    }
+    for (size_t k = 0; k + 1 < ids.size(); ++k) pairs.emplace_back(ids[k], ids[k + 1]);
+    return pairs;
+  }
+  std::vector<double> dist(n, 0.0);  // accumulated path, summed in order as numpy's cumsum
+  for (size_t i = 1; i < n; ++i) dist[i] = dist[i - 1] + (pos(i - 1) - pos(i)).norm();
+  for (size_t i = 0; i + 1 < n; ++i) {
+    // nearest j > i to path delta_m from i; ties and repeated distances keep the first (argmin)
+    const auto from_here = [&](size_t j) { return dist[j] - dist[i]; };
+    size_t lo = i + 1, hi = n;  // first j with from_here(j) >= delta_m
+    while (lo < hi) {
+      const size_t mid = lo + (hi - lo) / 2;
+      if (from_here(mid) < delta_m) lo = mid + 1;
+      else hi = mid;
+    }
+    size_t best = n;
+    double best_d = 0.0;
+    if (lo > i + 1) {
+      best = lo - 1;
+      best_d = std::abs(from_here(best) - delta_m);
+    }
+    if (lo < n) {
+      const double d = std::abs(from_here(lo) - delta_m);
+      if (best == n || d < best_d) {
+        best = lo;
+        best_d = d;
+      }
+    }
+    while (best > i + 1 && from_here(best - 1) == from_here(best)) --best;
+    if (best_d > tol_m) continue;
+    pairs.emplace_back(i, best);
+  }
+  return pairs;
+}
+
+MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation,
+                        const IndexPairs& pairs, const std::string& what) {
+  if (ref.size() != est.size()) throw std::invalid_argument("computeRpe: trajectories differ in length");
+  MetricResult m;
+  m.name = "RPE";
+  m.title = metricTitle("RPE", relation) + "\n" + what;
+  m.unit = unitOf(relation);
+  for (const auto& [i, j] : pairs) {
+    const SE3 Q_rel = ref.T_world_cam.at(i).inverse() * ref.T_world_cam.at(j);
+    const SE3 P_rel = est.T_world_cam.at(i).inverse() * est.T_world_cam.at(j);
     m.errors.push_back(poseError(Q_rel.inverse() * P_rel, relation));
     m.t_ns.push_back(est.t_ns[j]);
   }
   if (m.errors.empty())
-    throw InputError(fmt::format("RPE: {} associated poses are too few for delta = {} frames", ref.size(), delta));
+    throw InputError(fmt::format("RPE: no pairs among {} associated poses ({})", ref.size(), what));
   m.stats = errorStats(m.errors);
   return m;
+}
+
+MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation, int delta,
+                        bool all_pairs) {
+  if (delta < 1) throw InputError("RPE: delta must be >= 1");
+  return computeRpe(ref, est, relation, rpePairsByFrames(ref.size(), delta, all_pairs),
+                    fmt::format("for delta = {} (frames) using {} pairs", delta, all_pairs ? "all" : "consecutive"));
+}
+
+IndexPairs rpePairs(const Trajectory& ref, const Trajectory& est, const EvalOptions& o) {
+  if (o.delta_unit == "m")
+    return rpePairsByPath(o.pairs_from_reference ? ref : est, o.delta, o.delta * o.rel_delta_tol, o.all_pairs);
+  return rpePairsByFrames(est.size(), static_cast<int>(o.delta), o.all_pairs);
 }
 
 EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOptions& options) {
@@ -284,12 +356,19 @@ EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOpti
   r.alignment = alignTrajectory(r.est_aligned, r.ref_matched, options);
   r.ape = computeApe(r.ref_matched, r.est_aligned, rel);
   r.ape.title += "\n(" + alignmentTitle(options) + ")";
-  if (r.ref_matched.size() > static_cast<size_t>(options.delta)) {
-    r.rpe = computeRpe(r.ref_matched, r.est_aligned, rel, options.delta, options.all_pairs);
+  const IndexPairs pairs = rpePairs(r.ref_matched, r.est_aligned, options);
+  const std::string what =
+      options.delta_unit == "m"
+          ? fmt::format("for delta = {} (m) using {} pairs{}", options.delta, options.all_pairs ? "all" : "consecutive",
+                        options.pairs_from_reference ? " (path of the reference)" : "")
+          : fmt::format("for delta = {} (frames) using {} pairs", options.delta, options.all_pairs ? "all" : "consecutive");
+  if (!pairs.empty()) {
+    r.rpe = computeRpe(r.ref_matched, r.est_aligned, rel, pairs, what);
     r.rpe.title += "\n(" + alignmentTitle(options) + ")";
   } else {
     r.rpe.name = "RPE";
-    r.rpe.title = "RPE: too few associated poses for delta = " + std::to_string(options.delta);
+    r.rpe.unit = unitOf(rel);
+    r.rpe.title = "RPE: no pairs " + what + " among " + std::to_string(r.ref_matched.size()) + " associated poses";
   }
   return r;
 }

@@ -1,6 +1,8 @@
 // dsmloop's evaluation against evo on evo's own test trajectories (../shared/data/reference/evo).
 // The expected figures were computed by evo 1.x (evo_ape/evo_rpe's ape() and rpe() functions) with
-// tests/eval/evo_reference.py, which documents each case; they are not dsmloop's output.
+// tests/eval/evo_reference.py, which documents each case; they are not dsmloop's output. For KITTI
+// files the script gives evo the nearest rotations of the files' rounded matrices, as dsmloop reads
+// them (see kitti_ortho there), except in the case marked plain_evo.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -24,6 +26,8 @@ struct EvoCase {
   // evo's figures
   size_t count;
   double rmse, mean, median, std, min, max;
+  double delta_m = 0.0;  ///< > 0: RPE pairs by metres of path instead of frames
+  bool from_ref = false;  ///< path measured on the reference
 };
 
 // clang-format off
@@ -50,14 +54,24 @@ const EvoCase kCases[] = {
    118, 0.02219081662257636, 0.021335585736036663, 0.021129237285241003, 0.006101239519723855, 0.004857584375369667, 0.033881497515696225},
   {"kitti_orb_sim3", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", false, "trans_part", true, true, false, -1, 1, false,
    4541, 0.9377090736114021, 0.8726926319693074, 0.8446910134862976, 0.34308290082666193, 0.17951466688000844, 2.6934998636134546},
+  {"kitti_orb_rpe_100m_plain_evo", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "trans_part", true, true, false, -1, 1, false,
+   36, 1.1071813998773028, 0.9753257786517318, 0.8701839876214182, 0.5240136236126473, 0.13415402920838987, 2.658951182273257, 100.0, false},
   {"kitti_sptam_se3", "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt", false, "trans_part", true, false, false, -1, 1, false,
    4541, 3.7384879075826114, 3.4909766330848684, 3.6425846417432637, 1.3376748418045579, 0.6947873474062779, 7.768977406571301},
   {"kitti_sptam_rpe_d10", "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt", true, "trans_part", true, false, false, -1, 10, false,
-   454, 0.23794204940055233, 0.19038411080265377, 0.16657525218340052, 0.14272459222859152, 0.010374234877793964, 1.3940424406419192},
+   454, 0.23794212633320325, 0.1903841901483657, 0.1665753814777291, 0.1427246146448362, 0.010374845875143819, 1.3940424603991797},
   {"v102_sim3", "V102_groundtruth.csv", "V102.txt", false, "trans_part", true, true, false, -1, 1, false,
    798, 0.08384138804295288, 0.0748410847826337, 0.07194517866622582, 0.03779140613324193, 0.007000290579426618, 0.22665179238277222},
   {"v102_sim3_rpe_rad", "V102_groundtruth.csv", "V102.txt", true, "angle_rad", true, true, false, -1, 1, false,
    797, 0.006241569587237648, 0.0015686251502681399, 0.0005764828193764827, 0.006041242094989754, 5.354227936179266e-05, 0.08620451632265395},
+  {"kitti_orb_rpe_100m", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "trans_part", true, true, false, -1, 1, false,
+   36, 1.1071811484779495, 0.9753259089046293, 0.8701849751661406, 0.5240128499992246, 0.1341559565857515, 2.6589479036391737, 100.0, false},
+  {"kitti_orb_rpe_100m_ref_deg", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "angle_deg", true, true, false, -1, 1, false,
+   36, 0.776595470955172, 0.6457369448849124, 0.484022198517278, 0.4314212831082689, 0.14827781877886434, 1.8068616572645033, 100.0, true},
+  {"fr1_rgbdslam_rpe_10cm_all", "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt", true, "trans_part", true, false, false, -1, 1, true,
+   728, 0.013291982122954692, 0.011531665966548489, 0.010487808708041136, 0.006610406098939341, 0.00037822826434926116, 0.04433832445132771, 0.1, false},
+  {"fr2_orb_rpe_50cm_all_ref", "fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt", true, "trans_part", true, true, false, -1, 1, true,
+   1981, 0.009058099357348179, 0.008416627849658081, 0.008207821631050003, 0.0033480650543189073, 0.00024369258108985286, 0.021789638314770095, 0.5, true},
 };
 // clang-format on
 
@@ -77,18 +91,20 @@ TEST_P(EvoAgreement, SameStatistics) {
   o.correct_scale = c.scale;
   o.align_origin = c.origin;
   o.n_to_align = c.n_to_align;
-  o.delta = c.delta;
+  o.delta = c.delta_m > 0 ? c.delta_m : c.delta;
+  o.delta_unit = c.delta_m > 0 ? "m" : "f";
+  o.pairs_from_reference = c.from_ref;
   o.all_pairs = c.all_pairs;
   const EvalResult r = evaluate(ref, est, o);
   const MetricResult& m = c.rpe ? r.rpe : r.ape;
   ASSERT_EQ(m.stats.count, c.count);
-  // Differences come only from floating-point order, except for KITTI: its ground truth has 7
-  // digits, so its rotation matrices are off orthonormal by up to 3e-7, which evo keeps and
-  // dsmloop rounds to the nearest rotation (evo on orthonormalised input gives dsmloop's figures).
-  const bool kitti = ref.by_index;
-  const double abs_tol = kitti ? 2e-6 : 1e-9;
-  const auto near = [abs_tol](double got, double want) {
-    return std::abs(got - want) <= abs_tol + 1e-7 * std::abs(want);
+  // Differences come only from floating-point order, except against plain evo on KITTI: its
+  // ground truth has 7 digits, so its matrices are off orthonormal by up to 3e-7, which evo keeps
+  // and dsmloop rounds to the nearest rotation; over 100 m pairs that moves RPE by ~3e-6 m.
+  const bool plain = std::string(c.name).find("plain_evo") != std::string::npos;
+  const double abs_tol = plain ? 1e-5 : 1e-9, rel_tol = plain ? 1e-5 : 1e-7;
+  const auto near = [abs_tol, rel_tol](double got, double want) {
+    return std::abs(got - want) <= abs_tol + rel_tol * std::abs(want);
   };
   EXPECT_PRED2(near, m.stats.rmse, c.rmse);
   EXPECT_PRED2(near, m.stats.mean, c.mean);

@@ -33,6 +33,23 @@ def kitti(path):
     return PosePath3D(poses_se3=poses)
 
 
+def kitti_ortho(path):
+    """KITTI with each 3x3 block replaced by the nearest rotation (SVD), as dsmloop reads it.
+
+    KITTI files are written with 6-9 digits, so their matrices are off orthonormal by up to ~3e-7;
+    evo keeps them as they are, dsmloop cannot (it stores rotations as unit quaternions). Reading
+    both the same way isolates the evaluation itself; the plain-evo figure is kept in one case.
+    """
+    m = np.loadtxt(path)
+    poses = []
+    for r in m:
+        T = np.vstack([r.reshape(3, 4), [0, 0, 0, 1]])
+        u, _, vt = np.linalg.svd(T[:3, :3])
+        T[:3, :3] = u @ vt
+        poses.append(T)
+    return PosePath3D(poses_se3=poses)
+
+
 REL = {
     "trans_part": metrics.PoseRelation.translation_part,
     "angle_deg": metrics.PoseRelation.rotation_angle_deg,
@@ -43,6 +60,7 @@ REL = {
 
 CASES = [
     # name, reader, ref, est, metric, relation, align, scale, origin, n_to_align, delta, all_pairs
+    # (delta: an int is frames; a string "<x>m" is metres of path, "<x>mref" measured on the reference)
     ("fr1_orb_kf_sim3", tum, "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-ORB_kf_mono.txt",
      "ape", "trans_part", True, True, False, -1, 1, False),
     ("fr1_orb_kf_sim3_rpe", tum, "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-ORB_kf_mono.txt",
@@ -63,16 +81,26 @@ CASES = [
      "ape", "trans_part", True, True, False, 100, 1, False),
     ("fr2_orb_kf_sim3_rotpart", tum, "fr2_desk_groundtruth.txt", "fr2_desk_ORB_kf_mono.txt",
      "ape", "rot_part", True, True, False, -1, 1, False),
-    ("kitti_orb_sim3", kitti, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
+    ("kitti_orb_sim3", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
      "ape", "trans_part", True, True, False, -1, 1, False),
-    ("kitti_sptam_se3", kitti, "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt",
+    ("kitti_orb_rpe_100m_plain_evo", kitti, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
+     "rpe", "trans_part", True, True, False, -1, "100m", False),
+    ("kitti_sptam_se3", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt",
      "ape", "trans_part", True, False, False, -1, 1, False),
-    ("kitti_sptam_rpe_d10", kitti, "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt",
+    ("kitti_sptam_rpe_d10", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt",
      "rpe", "trans_part", True, False, False, -1, 10, False),
     ("v102_sim3", None, "V102_groundtruth.csv", "V102.txt",
      "ape", "trans_part", True, True, False, -1, 1, False),
     ("v102_sim3_rpe_rad", None, "V102_groundtruth.csv", "V102.txt",
      "rpe", "angle_rad", True, True, False, -1, 1, False),
+    ("kitti_orb_rpe_100m", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
+     "rpe", "trans_part", True, True, False, -1, "100m", False),
+    ("kitti_orb_rpe_100m_ref_deg", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
+     "rpe", "angle_deg", True, True, False, -1, "100mref", False),
+    ("fr1_rgbdslam_rpe_10cm_all", tum, "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt",
+     "rpe", "trans_part", True, False, False, -1, "0.1m", True),
+    ("fr2_orb_rpe_50cm_all_ref", tum, "fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt",
+     "rpe", "trans_part", True, True, False, -1, "0.5mref", True),
 ]
 
 
@@ -88,8 +116,13 @@ def main(folder):
             res = ape(ref, est, REL[rel], align=align, correct_scale=scale, n_to_align=n,
                       align_origin=origin)
         else:
-            res = rpe(ref, est, REL[rel], delta, metrics.Unit.frames, all_pairs=all_pairs, align=align,
-                      correct_scale=scale, n_to_align=n, align_origin=origin)
+            unit, from_ref = metrics.Unit.frames, False
+            if isinstance(delta, str):
+                from_ref = delta.endswith("ref")
+                delta = float(delta.replace("ref", "").rstrip("m"))
+                unit = metrics.Unit.meters
+            res = rpe(ref, est, REL[rel], delta, unit, all_pairs=all_pairs, pairs_from_reference=from_ref,
+                      align=align, correct_scale=scale, n_to_align=n, align_origin=origin)
         s = res.stats
         print(f'{{"{name}", {len(res.np_arrays["error_array"])}, {s["rmse"]!r}, {s["mean"]!r}, '
               f'{s["median"]!r}, {s["std"]!r}, {s["min"]!r}, {s["max"]!r}}},')

@@ -9,12 +9,15 @@
 //   2. alignment of the estimate onto the reference: Umeyama SE(3) (--align), Sim(3) (--align
 //      --correct_scale), scale only (--correct_scale), or the first pose (--align_origin); the
 //      first n_to_align pairs are used (-1: all).
-//   3. APE: per pose, error of E = T_est^-1 * T_ref; RPE: per pair (i, j = i + delta frames),
-//      E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) with Q the reference and P the estimate.
+//   3. APE: per pose, error of E = T_est^-1 * T_ref; RPE: per pair (i, j),
+//      E = (Q_i^-1 Q_j)^-1 (P_i^-1 P_j) with Q the reference and P the estimate; pairs are delta
+//      frames apart, or delta metres of travelled path (of the aligned estimate, or of the
+//      reference with pairs_from_reference), consecutive or all (evo's filters).
 //   4. statistics as evo: rmse, mean, median, std (population), min, max, sse.
 // Poses are T_world_cam (camera-to-world); timestamps int64 ns.
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "dsmloop/geometry/sim3.h"
@@ -39,14 +42,18 @@ struct EvalOptions {
   bool align_origin = false;   ///< align the first poses (evo --align_origin)
   int n_to_align = -1;         ///< use only the first n pairs for alignment; -1 all (evo --n_to_align)
   std::string pose_relation = "trans_part";  ///< for both APE and RPE (evo -r)
-  int delta = 1;               ///< RPE: distance of the pairs in frames (evo --delta, --delta_unit f)
+  double delta = 1;            ///< RPE: distance of the pairs (evo --delta)
+  std::string delta_unit = "f";  ///< "f" frames (delta an integer >= 1) or "m" metres of path (evo --delta_unit)
   bool all_pairs = false;      ///< RPE: every i, not only i = 0, delta, 2 delta, ... (evo --all_pairs)
+  double rel_delta_tol = 0.1;  ///< RPE, metres with all_pairs: accept |path - delta| <= tol * delta
+  bool pairs_from_reference = false;  ///< RPE, metres: measure the path on the reference (evo --pairs_from_reference)
 
   template <class V>
   void visit(V& v) {
     v("max_diff_s", max_diff_s); v("offset_s", offset_s); v("align", align);
     v("correct_scale", correct_scale); v("align_origin", align_origin); v("n_to_align", n_to_align);
-    v("pose_relation", pose_relation); v("delta", delta); v("all_pairs", all_pairs);
+    v("pose_relation", pose_relation); v("delta", delta); v("delta_unit", delta_unit);
+    v("all_pairs", all_pairs); v("rel_delta_tol", rel_delta_tol); v("pairs_from_reference", pairs_from_reference);
   }
   void check() const;
 };
@@ -101,6 +108,20 @@ struct MetricResult {
 MetricResult computeApe(const Trajectory& ref, const Trajectory& est, PoseRelation relation);
 MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation, int delta,
                         bool all_pairs);
+
+using IndexPairs = std::vector<std::pair<size_t, size_t>>;
+/// evo's filter_pairs_by_index: (0, d), (d, 2d), ... or, with all_pairs, (i, i + d) for every i.
+IndexPairs rpePairsByFrames(size_t n, int delta, bool all_pairs);
+/// evo's filter_pairs_by_path over traj's positions: consecutive pairs between the poses where the
+/// accumulated path first reaches delta_m (then restarts); with all_pairs, for every i the j whose
+/// path from i is nearest to delta_m, if within tol_m.
+IndexPairs rpePairsByPath(const Trajectory& traj, double delta_m, double tol_m, bool all_pairs);
+/// RPE over given pairs; `what` describes them in the title ("for delta = 1 (frames) ...").
+/// Throws InputError when there are no pairs.
+MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation,
+                        const IndexPairs& pairs, const std::string& what);
+/// The pairs EvalOptions asks for, on associated and aligned trajectories.
+IndexPairs rpePairs(const Trajectory& ref, const Trajectory& est, const EvalOptions& options);
 
 struct EvalResult {
   size_t ref_poses = 0, est_poses = 0;
