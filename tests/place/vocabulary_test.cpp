@@ -199,6 +199,49 @@ TEST(Vocabulary, SaveLoadRoundTripAndCorruption) {
     std::remove((p + s).c_str());
 }
 
+// Files with a valid checksum but a malformed tree are refused too (never a crash or a bad tree).
+TEST(Vocabulary, MalformedTreeWithValidChecksumRefused) {
+  const auto images = test::clusteredDescriptors(4, 40, 10, 100, 10);
+  Vocabulary voc = Vocabulary::train(images, smallOptions());
+  voc.setProvenance("x");
+  const std::string p = tempPath("malformed.dsmvoc");
+  voc.save(p);
+  const std::vector<char> good = readAll(p);
+  const size_t nodes_at = 8 + 6 * 4 + 1;  // header + provenance "x"
+  auto withChecksum = [&](std::vector<char> b) {
+    const uint64_t h = fnv1a64(b.data(), b.size() - 8);
+    std::memcpy(b.data() + b.size() - 8, &h, 8);
+    writeAll(p, b);
+    return loadError(p);
+  };
+  auto setU32 = [](std::vector<char>& b, size_t at, uint32_t v) { std::memcpy(b.data() + at, &v, 4); };
+  ASSERT_EQ(withChecksum(good), "");
+  auto b = good;
+  setU32(b, nodes_at, 5);  // node 1 claims parent 5
+  EXPECT_NE(withChecksum(b).find("parent"), std::string::npos) << withChecksum(b);
+  b = good;
+  setU32(b, 24, static_cast<uint32_t>(voc.numWords() + 1));  // word count
+  EXPECT_NE(withChecksum(b).find("words"), std::string::npos);
+  b = good;
+  const float nan = std::nanf("");
+  std::memcpy(b.data() + nodes_at + 36, &nan, 4);  // weight of node 1
+  EXPECT_NE(withChecksum(b).find("weight"), std::string::npos);
+  b = good;
+  setU32(b, 16, 1);  // L = 1 but the tree is deeper
+  EXPECT_NE(withChecksum(b).find("deeper"), std::string::npos);
+  b = good;
+  setU32(b, 20, 0xffffffffu);  // absurd node count: truncated, no huge allocation
+  EXPECT_NE(withChecksum(b).find("truncated"), std::string::npos);
+  b = good;
+  setU32(b, 28, 0x7fffffffu);  // absurd provenance length
+  EXPECT_NE(withChecksum(b).find("truncated"), std::string::npos);
+  // The last node moved under the root after its siblings' parents: breadth-first order broken.
+  b = good;
+  setU32(b, nodes_at + (voc.numNodes() - 2) * 40, 0);
+  EXPECT_NE(withChecksum(b).find("breadth-first"), std::string::npos) << withChecksum(b);
+  std::remove(p.c_str());
+}
+
 TEST(Vocabulary, OptionsChecked) {
   VocabularyOptions o;
   o.k = 1;
@@ -220,6 +263,12 @@ TEST(Vocabulary, DefaultVocabularyIsFoundAndLoads) {
   EXPECT_GT(voc.numWords(), 1000u);
   EXPECT_NE(voc.provenance().find("vocab train"), std::string::npos);
   EXPECT_EQ(defaultVocabularyPath(DSMLOOP_SOURCE_DIR), p);
+  // Found next to the executable too when the build tree is <source>/build.
+  std::error_code ec;
+  const auto exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec && std::filesystem::equivalent(exe.parent_path() / ".." / "..", DSMLOOP_SOURCE_DIR, ec)) {
+    EXPECT_EQ(findDefaultVocabulary(), p);
+  }
 }
 
 }  // namespace
