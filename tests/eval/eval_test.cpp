@@ -200,6 +200,36 @@ TEST(Rpe, InvariantToRigidAlignmentAndCountsPairs) {
   EXPECT_THROW(computeRpe(ref, est, PoseRelation::TransPart, 31, false), InputError);
 }
 
+TEST(Rpe, PairsByTravelledPath) {
+  Trajectory line;
+  for (int i = 0; i < 12; ++i) line.push_back(i * 100 * kMs, SE3(Quat::Identity(), Vec3(i, 0, 0)));
+  // consecutive: the path restarts at each pose where it reaches delta: 3, 6, 9 for 2.5 m steps of 1 m
+  EXPECT_EQ(rpePairsByPath(line, 2.5, 0.0, false), (IndexPairs{{3, 6}, {6, 9}}));
+  // all pairs: for every i the j nearest to delta; 3 m is exact
+  const IndexPairs all = rpePairsByPath(line, 3.0, 0.3, true);
+  ASSERT_EQ(all.size(), 9u);
+  for (size_t i = 0; i < all.size(); ++i) EXPECT_EQ(all[i], (std::pair<size_t, size_t>{i, i + 3}));
+  // 2.5 m lies between two poses (0.5 m off), beyond a 0.25 m tolerance: no pairs
+  EXPECT_TRUE(rpePairsByPath(line, 2.5, 0.25, true).empty());
+  // a pause (repeated position) keeps the first of the equal candidates
+  Trajectory pause = line;
+  pause.T_world_cam[4] = pause.T_world_cam[3];
+  for (size_t i = 5; i < pause.size(); ++i) pause.T_world_cam[i].translation().x() -= 1.0;
+  const IndexPairs p = rpePairsByPath(pause, 3.0, 0.1, true);
+  ASSERT_FALSE(p.empty());
+  EXPECT_EQ(p[0], (std::pair<size_t, size_t>{0, 3}));  // path 3 m at j = 3 and j = 4: the first
+  EXPECT_EQ(rpePairsByFrames(7, 2, false), (IndexPairs{{0, 2}, {2, 4}, {4, 6}}));
+  EXPECT_EQ(rpePairsByFrames(4, 2, true), (IndexPairs{{0, 2}, {1, 3}}));
+
+  EvalOptions o;
+  o.delta = 2.5;
+  EXPECT_THROW(o.check(), InputError);  // frames must be an integer
+  o.delta_unit = "m";
+  o.check();
+  o.delta_unit = "s";
+  EXPECT_THROW(o.check(), InputError);
+}
+
 TEST(PoseError, Relations) {
   const SE3 E(so3Exp(Vec3(0, 0, 0.5)), Vec3(3, 4, 0));
   EXPECT_DOUBLE_EQ(poseError(E, PoseRelation::TransPart), 5.0);
