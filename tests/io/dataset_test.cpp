@@ -56,6 +56,12 @@ TEST(EurocReader, ReadsFramesCalibrationAndLazyImages) {
   EXPECT_NO_THROW(ds->loadImage(0));
   // The mav0 folder itself works too.
   EXPECT_EQ(openDataset((d.path() / "mav0").string())->size(), 5u);
+  expectInputError([&] { readDatasetGroundTruth(d.path().string()); }, {"no ground truth"});
+  // --calib overrides sensor.yaml.
+  writeFile(d.path() / "other.yaml", "resolution: [32, 24]\nintrinsics: [99, 98, 16, 12]\n");
+  DatasetOptions o;
+  o.calib = (d.path() / "other.yaml").string();
+  EXPECT_DOUBLE_EQ(openDataset(d.path().string(), o)->calibration().fx, 99.0);
 }
 
 TEST(EurocReader, ReverseAndCuts) {
