@@ -9,6 +9,7 @@
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <sstream>
@@ -88,6 +89,8 @@ struct Lines {
 };
 
 Lines readDataLines(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw InputError(path, "is a directory, not a trajectory file");
   std::ifstream in(path);
   if (!in) throw InputError(path, "cannot open trajectory file");
   Lines lines;
@@ -223,21 +226,21 @@ std::string toString(TrajectoryFormat f) {
   return "auto";
 }
 
-TrajectoryFormat detectTrajectoryFormat(const std::string& path) {
-  const Lines lines = readDataLines(path);
+namespace {
+TrajectoryFormat detectFromLines(const std::string& path, const Lines& lines) {
   if (lines.data.empty()) throw InputError(path, "trajectory file has no poses");
-  // Look at the first line that is not a header: a comma-separated header without '#' is skipped.
-  for (const auto& [no, text] : lines.data) {
-    if (text.find(',') != std::string::npos) return TrajectoryFormat::Euroc;
-    const auto f = splitFields(text, false);
-    if (f.size() == 12) return TrajectoryFormat::Kitti;
-    if (f.size() == 8) return TrajectoryFormat::Tum;
-    throw InputError(where(path, no),
-                     fmt::format("cannot tell the trajectory format from {} whitespace-separated columns "
-                                 "(TUM has 8, KITTI 12, EuRoC is comma-separated)", f.size()));
-  }
-  throw InputError(path, "trajectory file has no poses");
+  const auto& [no, text] = lines.data.front();
+  if (text.find(',') != std::string::npos) return TrajectoryFormat::Euroc;
+  const auto f = splitFields(text, false);
+  if (f.size() == 12) return TrajectoryFormat::Kitti;
+  if (f.size() == 8) return TrajectoryFormat::Tum;
+  throw InputError(where(path, no),
+                   fmt::format("cannot tell the trajectory format from {} whitespace-separated columns "
+                               "(TUM has 8, KITTI 12, EuRoC is comma-separated)", f.size()));
 }
+}  // namespace
+
+TrajectoryFormat detectTrajectoryFormat(const std::string& path) { return detectFromLines(path, readDataLines(path)); }
 
 Trajectory readTrajectory(const std::string& path, TrajectoryFormat format) {
   return readTrajectory(path, format, TrajectoryReadOptions{});
@@ -245,8 +248,8 @@ Trajectory readTrajectory(const std::string& path, TrajectoryFormat format) {
 
 Trajectory readTrajectory(const std::string& path, TrajectoryFormat format, const TrajectoryReadOptions& options) {
   const bool dup = options.allow_duplicate_timestamps;
-  if (format == TrajectoryFormat::Auto) format = detectTrajectoryFormat(path);
   const Lines lines = readDataLines(path);
+  if (format == TrajectoryFormat::Auto) format = detectFromLines(path, lines);
   Trajectory traj;
   switch (format) {
     case TrajectoryFormat::Tum: traj = readTum(path, lines, dup); break;
