@@ -78,34 +78,54 @@ CameraCalibration parseCalibrationYaml(const std::string& text_in, const std::st
       text += '\n';
     }
   }
-  YAML::Node root;
+  YAML::Node doc;
   try {
-    root = YAML::Load(text);
+    doc = YAML::Load(text);
   } catch (const YAML::Exception& e) {
     throw InputError(source, "invalid YAML: " + std::string(e.what()));
   }
-  if (!root.IsMap()) throw InputError(source, "expected a YAML mapping with camera calibration keys");
+  if (!doc.IsMap()) throw InputError(source, "expected a YAML mapping with camera calibration keys");
+
+  // Kalibr camchain: the calibration of cam0 sits under "cam0".
+  const bool kalibr = !doc["intrinsics"] && !doc["camera_matrix"] && doc["cam0"] && doc["cam0"].IsMap();
+  const YAML::Node root = kalibr ? doc["cam0"] : doc;
 
   CameraCalibration c;
   c.source = source;
-  if (!root["resolution"]) throw InputError(source, "missing key 'resolution' ([width, height])");
-  if (!root["intrinsics"]) throw InputError(source, "missing key 'intrinsics' ([fx, fy, cx, cy])");
-  const auto res = toVector(root["resolution"], source, "resolution");
-  if (res.size() != 2) throw InputError(source, "'resolution' must have 2 values (width, height)");
-  if (res[0] != std::floor(res[0]) || res[1] != std::floor(res[1]))
-    throw InputError(source, "'resolution' must be whole numbers");
-  c.width = static_cast<int>(res[0]);
-  c.height = static_cast<int>(res[1]);
-  const auto k = toVector(root["intrinsics"], source, "intrinsics");
-  if (k.size() != 4) throw InputError(source, "'intrinsics' must have 4 values (fx, fy, cx, cy), got " + std::to_string(k.size()));
-  c.fx = k[0], c.fy = k[1], c.cx = k[2], c.cy = k[3];
+  if (root["camera_matrix"]) {
+    // ROS camera_info / OpenCV style: image_width, image_height, camera_matrix (3x3).
+    if (!root["image_width"] || !root["image_height"])
+      throw InputError(source, "missing key 'image_width' or 'image_height' (next to camera_matrix)");
+    const double w = toDouble(root["image_width"], source, "image_width");
+    const double h = toDouble(root["image_height"], source, "image_height");
+    if (w != std::floor(w) || h != std::floor(h)) throw InputError(source, "image size must be whole numbers");
+    c.width = static_cast<int>(w);
+    c.height = static_cast<int>(h);
+    const auto K = matrixData(root["camera_matrix"], source, "camera_matrix");
+    if (K.size() != 9) throw InputError(source, "'camera_matrix' must be 3x3");
+    c.fx = K[0], c.fy = K[4], c.cx = K[2], c.cy = K[5];
+  } else {
+    if (!root["resolution"]) throw InputError(source, "missing key 'resolution' ([width, height])");
+    if (!root["intrinsics"]) throw InputError(source, "missing key 'intrinsics' ([fx, fy, cx, cy])");
+    const auto res = toVector(root["resolution"], source, "resolution");
+    if (res.size() != 2) throw InputError(source, "'resolution' must have 2 values (width, height)");
+    if (res[0] != std::floor(res[0]) || res[1] != std::floor(res[1]))
+      throw InputError(source, "'resolution' must be whole numbers");
+    c.width = static_cast<int>(res[0]);
+    c.height = static_cast<int>(res[1]);
+    const auto k = toVector(root["intrinsics"], source, "intrinsics");
+    if (k.size() != 4)
+      throw InputError(source, "'intrinsics' must have 4 values (fx, fy, cx, cy), got " + std::to_string(k.size()));
+    c.fx = k[0], c.fy = k[1], c.cx = k[2], c.cy = k[3];
+  }
 
   std::string camera_model = "pinhole";
   if (root["camera_model"]) camera_model = root["camera_model"].as<std::string>();
-  if (root["distortion_coefficients"]) {
-    const YAML::Node& d = root["distortion_coefficients"];
-    c.distortion = d.IsMap() ? matrixData(d, source, "distortion_coefficients")
-                             : toVector(d, source, "distortion_coefficients");
+  for (const char* key : {"distortion_coefficients", "distortion_coeffs"}) {
+    if (!root[key]) continue;
+    const YAML::Node& d = root[key];
+    c.distortion = d.IsMap() ? matrixData(d, source, key) : toVector(d, source, key);
+    break;
   }
   try {
     if (root["distortion_model"]) {
@@ -136,6 +156,17 @@ CameraCalibration parseCalibrationYaml(const std::string& text_in, const std::st
     if ((R.transpose() * R - Mat3::Identity()).norm() > 1e-3 || R.determinant() < 0)
       throw InputError(source, "'T_BS' rotation is not a rotation matrix");
     c.T_body_cam = SE3(T);
+  }
+  if (!root["T_BS"] && root["T_cam_imu"]) {  // Kalibr: IMU in the camera frame -> camera in the body
+    const auto t = matrixData(root["T_cam_imu"], source, "T_cam_imu");
+    if (t.size() != 16) throw InputError(source, "'T_cam_imu' must be a 4x4 matrix");
+    Mat4 T;
+    for (int r = 0; r < 4; ++r)
+      for (int col = 0; col < 4; ++col) T(r, col) = t[r * 4 + col];
+    const Mat3 R = T.block<3, 3>(0, 0);
+    if ((R.transpose() * R - Mat3::Identity()).norm() > 1e-3 || R.determinant() < 0)
+      throw InputError(source, "'T_cam_imu' rotation is not a rotation matrix");
+    c.T_body_cam = SE3(T).inverse();
   }
   if (root["rate_hz"]) c.rate_hz = toDouble(root["rate_hz"], source, "rate_hz");
   c.check();

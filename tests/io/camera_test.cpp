@@ -350,6 +350,36 @@ TEST(CalibrationYaml, PlainYamlForFisheyeAndFov) {
   fs::remove_all(d);
 }
 
+TEST(CalibrationYaml, KalibrCamchainAndRosCameraInfo) {
+  const fs::path d = tempDir("kalibr");
+  writeFile(d / "camchain.yaml",
+            "cam0:\n  T_cam_imu:\n  - [1.0, 0.0, 0.0, 0.5]\n  - [0.0, 1.0, 0.0, 0.0]\n  - [0.0, 0.0, 1.0, 0.0]\n"
+            "  - [0.0, 0.0, 0.0, 1.0]\n  camera_model: pinhole\n  distortion_coeffs: [0.0034, 0.0007, -0.002, 0.0002]\n"
+            "  distortion_model: equidistant\n  intrinsics: [190.97, 190.98, 254.93, 256.89]\n"
+            "  resolution: [512, 512]\n  rostopic: /cam0/image_raw\n");
+  CameraCalibration c = readCalibrationYaml((d / "camchain.yaml").string());
+  EXPECT_EQ(c.model, DistortionModel::Equidistant);
+  EXPECT_EQ(c.width, 512);
+  EXPECT_DOUBLE_EQ(c.fy, 190.98);
+  ASSERT_EQ(c.distortion.size(), 4u);
+  EXPECT_DOUBLE_EQ(c.distortion[0], 0.0034);
+  EXPECT_NEAR(c.T_body_cam.translation().x(), -0.5, 1e-12);  // inverse of T_cam_imu
+  writeFile(d / "ros.yaml",
+            "image_width: 640\nimage_height: 480\ncamera_name: narrow_stereo\ncamera_matrix:\n  rows: 3\n  cols: 3\n"
+            "  data: [517.3, 0, 318.6, 0, 516.5, 255.3, 0, 0, 1]\ndistortion_model: plumb_bob\n"
+            "distortion_coefficients:\n  rows: 1\n  cols: 5\n  data: [0.2624, -0.9531, -0.0054, 0.0026, 1.1633]\n");
+  c = readCalibrationYaml((d / "ros.yaml").string());
+  EXPECT_EQ(c.model, DistortionModel::RadTan);
+  EXPECT_DOUBLE_EQ(c.fx, 517.3);
+  EXPECT_DOUBLE_EQ(c.cy, 255.3);
+  EXPECT_EQ(c.height, 480);
+  ASSERT_EQ(c.distortion.size(), 5u);
+  EXPECT_DOUBLE_EQ(c.distortion[4], 1.1633);
+  writeFile(d / "ros_bad.yaml", "image_width: 640\ncamera_matrix: {rows: 3, cols: 3, data: [1, 0, 0, 0, 1, 0, 0, 0, 1]}\n");
+  EXPECT_THROW(readCalibrationYaml((d / "ros_bad.yaml").string()), InputError);
+  fs::remove_all(d);
+}
+
 TEST(CalibrationYaml, BadFilesNameTheFileAndProblem) {
   const fs::path d = tempDir("bad");
   auto expectBad = [&](const std::string& name, const std::string& text, const std::string& what) {
