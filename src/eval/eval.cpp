@@ -101,14 +101,26 @@ Association associate(const Trajectory& ref, const Trajectory& est, double max_d
   const bool est_longer = est.size() > ref.size();
   const std::vector<int64_t>& short_ns = est_longer ? ref.t_ns : est.t_ns;
   const std::vector<int64_t>& long_ns = est_longer ? est.t_ns : ref.t_ns;
-  // The offset is added to the estimate's stamps: to the long ones, or subtracted from the long ones.
+  // The offset belongs to the estimate: evo adds it to the long stamps when the estimate is the
+  // longer one, and otherwise subtracts it from the (reference) long stamps.
   const double long_shift = est_longer ? offset_s : -offset_s;
   std::vector<double> longt(long_ns.size());
   for (size_t k = 0; k < long_ns.size(); ++k) longt[k] = evoSeconds(long_ns[k]) + long_shift;
   std::vector<size_t>& short_idx = est_longer ? a.ref_idx : a.est_idx;
   std::vector<size_t>& long_idx = est_longer ? a.est_idx : a.ref_idx;
+  const bool sorted = std::is_sorted(longt.begin(), longt.end());
   for (size_t i = 0; i < short_ns.size(); ++i) {
     const double s = evoSeconds(short_ns[i]);
+    if (!sorted) {  // trajectories built in code may be unordered: evo's plain scan
+      size_t best = 0;
+      for (size_t k = 1; k < longt.size(); ++k)
+        if (std::abs(longt[k] - s) < std::abs(longt[best] - s)) best = k;
+      if (std::abs(longt[best] - s) <= max_diff_s) {
+        short_idx.push_back(i);
+        long_idx.push_back(best);
+      }
+      continue;
+    }
     const auto it = std::lower_bound(longt.begin(), longt.end(), s);
     size_t best = longt.size();
     double best_d = 0;

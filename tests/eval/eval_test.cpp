@@ -74,6 +74,15 @@ TEST(Associate, DecimalTiesAreDecidedByTheDoublesAsInEvo) {
   EXPECT_EQ(a.ref_idx[0], 3u);
 }
 
+TEST(Associate, UnorderedTrajectoriesAreScannedLikeEvo) {
+  Trajectory ref, est;
+  for (int64_t t : {30, 0, 20, 10, 20}) ref.push_back(t * kMs, SE3());  // built in code, unordered
+  for (int64_t t : {21, 2}) est.push_back(t * kMs, SE3());
+  const Association a = associate(ref, est, 0.005, 0.0);
+  EXPECT_EQ(a.est_idx, (std::vector<size_t>{0, 1}));
+  EXPECT_EQ(a.ref_idx, (std::vector<size_t>{2, 1}));  // 21 -> the first 20, 2 -> 0
+}
+
 TEST(Associate, RepeatedStampsUseTheFirst) {
   Trajectory ref, est;
   for (int64_t t : {0, 10, 10, 20}) ref.push_back(t * kMs, SE3(Quat::Identity(), Vec3(static_cast<double>(t), 0, 0)));
