@@ -5,6 +5,7 @@
 #include <opencv2/videoio.hpp>
 
 #include <cmath>
+#include <map>
 #include <mutex>
 
 #include "dataset_internal.h"
@@ -59,15 +60,41 @@ class VideoDataset : public Dataset {
     const size_t k = order_.at(i);
     std::lock_guard<std::mutex> lock(mutex_);
     const std::string where = path_ + ": frame " + std::to_string(k);
-    if (k < next_) reopen();  // going back: start again (seeking is not frame-exact in all codecs)
-    while (next_ < k) {
+    if (auto it = cache_.find(k); it != cache_.end()) return it->second.clone();
+    size_t first = k;
+    if (k < next_) {
+      // Going back (reverse play): start again (seeking is not frame-exact in all codecs) and keep
+      // the kCache frames up to k, so that the next requests (k-1, k-2, ...) need no new pass.
+      reopen();
+      first = k + 1 >= kCache ? k + 1 - kCache : 0;
+    }
+    cache_.clear();
+    while (next_ < first) {
       if (!cap_.grab()) throw InputError(where, "cannot read the video up to this frame");
       ++next_;
     }
-    cv::Mat frame;
-    const bool ok = cap_.read(frame);
-    ++next_;
-    if (!ok || frame.empty()) throw InputError(where, "cannot decode the frame");
+    cv::Mat result;
+    for (size_t j = first; j <= k; ++j) {
+      cv::Mat frame;
+      const bool ok = cap_.read(frame);
+      ++next_;
+      const std::string wj = path_ + ": frame " + std::to_string(j);
+      if (!ok || frame.empty()) {
+        if (j == k) throw InputError(wj, "cannot decode the frame");
+        continue;  // not cached: reported when it is asked for
+      }
+      cv::Mat grey = toGrey(frame, wj);
+      if (j == k) result = grey;
+      if (first != k) cache_[j] = grey;
+    }
+    return first != k ? result.clone() : result;
+  }
+  const CameraCalibration& calibration() const override { return calib_; }
+  std::string format() const override { return "video"; }
+  std::string path() const override { return path_; }
+
+ private:
+  cv::Mat toGrey(const cv::Mat& frame, const std::string& where) const {
     cv::Mat grey;
     if (frame.channels() == 3)
       cv::cvtColor(frame, grey, cv::COLOR_BGR2GRAY);
@@ -82,11 +109,6 @@ class VideoDataset : public Dataset {
                                   std::to_string(calib_.height));
     return grey;
   }
-  const CameraCalibration& calibration() const override { return calib_; }
-  std::string format() const override { return "video"; }
-  std::string path() const override { return path_; }
-
- private:
   void reopen() const {
     cap_.release();
     if (!cap_.open(path_)) throw InputError(path_, "cannot reopen the video");
@@ -100,6 +122,8 @@ class VideoDataset : public Dataset {
   mutable std::mutex mutex_;
   mutable cv::VideoCapture cap_;
   mutable size_t next_ = 0;
+  static constexpr size_t kCache = 32;          ///< frames kept when playing backwards
+  mutable std::map<size_t, cv::Mat> cache_;
 };
 }  // namespace
 

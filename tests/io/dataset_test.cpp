@@ -568,6 +568,24 @@ TEST(VideoReader, FramesInOrderAndReversed) {
   EXPECT_EQ(ds->timestampNs(0), 500000000LL);
   EXPECT_NEAR(meanOf(ds->loadImage(0)), 170.0, 3.0);
   EXPECT_NEAR(meanOf(ds->loadImage(5)), 20.0, 3.0);
+  // A longer video played backwards (through the backward cache), and a cut of it.
+  const fs::path longer = d.path() / "long.avi";
+  {
+    cv::VideoWriter w(longer.string(), cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 20.0, cv::Size(64, 48), true);
+    ASSERT_TRUE(w.isOpened());
+    for (int i = 0; i < 75; ++i) w.write(cv::Mat(48, 64, CV_8UC3, cv::Scalar::all(3 * i + 10)));
+  }
+  writeFile(d.path() / "long.yaml", pinholeYaml(64, 48));
+  o = {};
+  o.reverse = true;
+  ds = openDataset(longer.string(), o);
+  ASSERT_EQ(ds->size(), 75u);
+  for (size_t i = 0; i < 75; ++i) EXPECT_NEAR(meanOf(ds->loadImage(i)), 3.0 * (74 - i) + 10, 3.0) << i;
+  EXPECT_NEAR(meanOf(ds->loadImage(3)), 3.0 * 71 + 10, 3.0);  // random access still right
+  o.start = 10, o.end = 50, o.reverse = false;
+  ds = openDataset(longer.string(), o);
+  EXPECT_NEAR(meanOf(ds->loadImage(0)), 3.0 * 10 + 10, 3.0);
+  EXPECT_EQ(ds->frameName(0), "frame 10");
   // Not a video.
   writeFile(d.path() / "bad.mp4", "garbage");
   writeFile(d.path() / "bad.yaml", pinholeYaml(64, 48));
