@@ -37,15 +37,27 @@ std::string trim(const std::string& s) {
 /// Splits on whitespace, or on commas (each field trimmed) when `commas` is set.
 std::vector<std::string> splitFields(const std::string& line, bool commas) {
   std::vector<std::string> out;
+  const auto space = [](char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; };
+  const size_t n = line.size();
   if (commas) {
-    std::string field;
-    std::stringstream ss(line);
-    while (std::getline(ss, field, ',')) out.push_back(trim(field));
-    if (!line.empty() && line.back() == ',') out.emplace_back();
+    size_t b = 0;
+    while (true) {
+      const size_t e = std::min(line.find(',', b), n);
+      size_t fb = b, fe = e;  // trimmed field
+      while (fb < fe && space(line[fb])) ++fb;
+      while (fe > fb && space(line[fe - 1])) --fe;
+      out.emplace_back(line, fb, fe - fb);
+      if (e == n) break;
+      b = e + 1;
+    }
   } else {
-    std::stringstream ss(line);
-    std::string field;
-    while (ss >> field) out.push_back(field);
+    size_t i = 0;
+    while (i < n) {
+      while (i < n && space(line[i])) ++i;
+      const size_t b = i;
+      while (i < n && !space(line[i])) ++i;
+      if (i > b) out.emplace_back(line, b, i - b);
+    }
   }
   return out;
 }
