@@ -81,6 +81,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     system.addFrame(f->index, f->t_ns, img, f->exposure_ms.value_or(0.0));
     bar.update(done, "kf " + std::to_string(system.map().size()));
   }
+  system.finish();
   bar.finish();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   for (const SkippedFrame& s : stream.skipped()) {

@@ -16,9 +16,71 @@ System::System(const PinholeCamera& camera, const SystemOptions& options) : cam_
   tracker_ = std::make_unique<Tracker>(cam_, options_.tracker);
   initializer_ = std::make_unique<Initializer>(cam_, options_.init);
   cell_size_ = selectionCellSize(cam_.width, cam_.height, options_.selector.target_points);
+  if (options_.mapping_thread) mapper_ = std::thread([this] { mappingLoop(); });
 }
 
-System::~System() = default;
+System::~System() {
+  {
+    std::lock_guard<std::mutex> lock(job_mutex_);
+    stop_mapper_ = true;
+  }
+  job_cv_.notify_all();
+  if (mapper_.joinable()) mapper_.join();
+}
+
+void System::mappingLoop() {
+  for (;;) {
+    KeyframeJob job;
+    {
+      std::unique_lock<std::mutex> lock(job_mutex_);
+      job_cv_.wait(lock, [this] { return stop_mapper_ || job_.has_value(); });
+      if (stop_mapper_ && !job_) return;
+      job = std::move(*job_);
+      job_.reset();
+    }
+    mapKeyframe(std::move(job));
+    {
+      std::lock_guard<std::mutex> lock(job_mutex_);
+      mapper_busy_ = false;
+    }
+    job_cv_.notify_all();
+  }
+}
+
+void System::waitMappingIdle() {
+  std::unique_lock<std::mutex> lock(job_mutex_);
+  job_cv_.wait(lock, [this] { return !mapper_busy_; });
+}
+
+void System::finish() {
+  waitMappingIdle();
+  adoptReference();
+}
+
+void System::adoptReference() {
+  std::optional<ReferenceUpdate> up;
+  {
+    std::lock_guard<std::mutex> lock(job_mutex_);
+    if (!published_) return;
+    up = std::move(published_);
+    published_.reset();
+  }
+  Keyframe* old_ref = ref_ptr_;
+  // The motion model is re-expressed relative to the new reference.
+  const SE3 T_old_new = old_ref->T_world_cam.inverse() * up->kf->T_world_cam;
+  T_last_ref_ = T_last_ref_ * T_old_new;
+  T_prev_ref_ = T_prev_ref_ * T_old_new;
+  last_a_ = 0;
+  last_b_ = 0;
+  // The keyframe's own frame now follows the keyframe.
+  FrameRecord& rec = frames_[up->frame_record];
+  rec.ref_kf = up->kf->id;
+  rec.T_ref_cam = SE3();
+  tracker_ = std::move(up->tracker);
+  ref_ptr_ = up->kf;
+  ref_kf_ = up->kf->id;
+  first_rmse_ = 0;
+}
 
 std::optional<SE3> System::framePose(const FrameRecord& f) const {
   if (!f.tracked || f.ref_kf < 0) return std::nullopt;
@@ -46,7 +108,7 @@ void System::addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double e
   Timer t;
   ImagePyramid pyr(image, options_.tracker.levels);
   timings_.add("pyramid", t.elapsedMs());
-  track(pyr, image, index, t_ns, exposure);
+  track(std::move(pyr), image, index, t_ns, exposure);
 }
 
 void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
@@ -253,7 +315,7 @@ void System::optimiseWindow() {
   timings_.add("ba", t.elapsedMs());
 }
 
-void System::setTrackingReference(Keyframe& ref) {
+std::unique_ptr<Tracker> System::makeTracker(Keyframe& ref) {
   std::vector<ReferencePoint> pts;
   const SE3 T_ref_world = ref.T_world_cam.inverse();
   std::vector<Keyframe*> hosts = window();
@@ -269,9 +331,9 @@ void System::setTrackingReference(Keyframe& ref) {
       pts.push_back({static_cast<float>(uv.x()), static_cast<float>(uv.y()), static_cast<float>(1.0 / X.z())});
     }
   }
-  tracker_->setReference(&ref.pyramid, pts);
-  ref_kf_ = ref.id;
-  first_rmse_ = 0;
+  auto tracker = std::make_unique<Tracker>(cam_, options_.tracker);
+  tracker->setReference(&ref.pyramid, pts);
+  return tracker;
 }
 
 bool System::bootstrap(const InitResult& init) {
@@ -305,7 +367,10 @@ bool System::bootstrap(const InitResult& init) {
   // first segment; later segments keep the scale of the anchor as it is).
   selectCandidates(kf1, cur.image);
   state_ = State::Tracking;
-  setTrackingReference(kf1);
+  tracker_ = makeTracker(kf1);
+  ref_ptr_ = &kf1;
+  ref_kf_ = kf1.id;
+  first_rmse_ = 0;
   // Frames between the two keyframes: track them against the new reference.
   const SE3 T_ref_world = kf1.T_world_cam.inverse();
   for (size_t i = 0; i < pending_.size(); ++i) {
@@ -347,12 +412,13 @@ bool System::bootstrap(const InitResult& init) {
   return true;
 }
 
-void System::track(const ImagePyramid& pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
+void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
+  adoptReference();
   Timer timer;
   FrameRecord rec;
   rec.index = index;
   rec.t_ns = t_ns;
-  Keyframe& ref = map_.keyframe(static_cast<size_t>(ref_kf_));
+  Keyframe& ref = *ref_ptr_;
   // Motion hypotheses relative to the reference: constant velocity, half, none, double.
   const SE3 vel = T_last_ref_ * T_prev_ref_.inverse();  // last motion (cur_from_prev), in ref frame terms
   std::vector<SE3> hyps;
@@ -380,7 +446,13 @@ void System::track(const ImagePyramid& pyr, const cv::Mat& image, size_t index, 
   timings_.add("track", timer.elapsedMs());
   if (!best.ok) {
     ++stats_.lost;
-    spdlog::warn("tracking lost at frame {} ({}): re-initialising", index, index);
+    spdlog::warn("tracking lost at frame {}: re-initialising", index);
+    waitMappingIdle();
+    {
+      // A keyframe mapped meanwhile is dropped with the segment's tracking reference.
+      std::lock_guard<std::mutex> lock(job_mutex_);
+      published_.reset();
+    }
     frames_.push_back(rec);
     // Start a new segment anchored at the last good pose.
     anchor_T_world_cam_ = ref.T_world_cam * T_last_ref_.inverse();
@@ -412,19 +484,39 @@ void System::track(const ImagePyramid& pyr, const cv::Mat& image, size_t index, 
   const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
   const bool need_kf = score > 1.0 || best.rmse > ko.rmse_growth * first_rmse_ || dt > ko.max_interval_s;
   if (!need_kf) return;
+  {
+    std::lock_guard<std::mutex> lock(job_mutex_);
+    if (mapper_busy_) return;  // the mapper is still on the last keyframe: ask again next frame
+  }
+  KeyframeJob job;
+  job.light.a = ref.light.a + best.a - std::log(exposure / ref.exposure);
+  job.light.b = best.b + std::exp(best.a) * ref.light.b;
+  job.T_world_cam = ref.T_world_cam * best.T_cur_ref.inverse();
+  job.pyr = std::move(pyr);
+  job.image = image;
+  job.index = index;
+  job.t_ns = t_ns;
+  job.exposure = exposure;
+  job.frame_record = frames_.size() - 1;
+  if (!options_.mapping_thread) {
+    mapKeyframe(std::move(job));
+    adoptReference();
+    return;
+  }
+  {
+    std::lock_guard<std::mutex> lock(job_mutex_);
+    mapper_busy_ = true;
+    job_ = std::move(job);
+  }
+  job_cv_.notify_all();
+}
 
+void System::mapKeyframe(KeyframeJob job) {
   Timer tk;
-  AffineLight light;
-  light.a = ref.light.a + best.a - std::log(exposure / ref.exposure);
-  light.b = best.b + std::exp(best.a) * ref.light.b;
-  const SE3 T_world_cam = ref.T_world_cam * best.T_cur_ref.inverse();
-  Keyframe& kf = createKeyframe(pyr, image, index, t_ns, exposure, T_world_cam, light);
+  Keyframe& kf = createKeyframe(std::move(job.pyr), job.image, job.index, job.t_ns, job.exposure, job.T_world_cam, job.light);
   traceAndActivate(kf);
   optimiseWindow();
-  selectCandidates(kf, image);
-  // Frames keep their pose relative to their keyframe; the new frame is the keyframe itself.
-  frames_.back().ref_kf = kf.id;
-  frames_.back().T_ref_cam = SE3();
+  selectCandidates(kf, job.image);
   // Older keyframes leave the window: fixed, candidates dropped, kept in the map.
   std::vector<Keyframe*> win = window();
   for (size_t i = 0; i + 1 < map_.size(); ++i) {
@@ -435,12 +527,14 @@ void System::track(const ImagePyramid& pyr, const cv::Mat& image, size_t index, 
       k.candidates.shrink_to_fit();
     }
   }
-  // Re-express the previous frame relative to the new reference (the new keyframe is the last frame).
-  T_prev_ref_ = T_prev_ref_ * (ref.T_world_cam.inverse() * kf.T_world_cam);
-  T_last_ref_ = SE3();
-  last_a_ = 0;
-  last_b_ = 0;
-  setTrackingReference(kf);
+  ReferenceUpdate up;
+  up.tracker = makeTracker(kf);
+  up.kf = &kf;
+  up.frame_record = job.frame_record;
+  {
+    std::lock_guard<std::mutex> lock(job_mutex_);
+    published_ = std::move(up);
+  }
   timings_.add("keyframe", tk.elapsedMs());
 }
 

@@ -29,7 +29,7 @@ class ImagePyramid {
 };
 
 /// Bilinear interpolation of (I, gx, gy) at (x, y); the caller guarantees 0 <= x < w-1, 0 <= y < h-1.
-inline Eigen::Vector3f interpolateDI(const Eigen::Vector3f* img, float x, float y, int width) {
+[[gnu::always_inline]] inline Eigen::Vector3f interpolateDI(const Eigen::Vector3f* img, float x, float y, int width) {
   const int ix = static_cast<int>(x), iy = static_cast<int>(y);
   const float dx = x - static_cast<float>(ix), dy = y - static_cast<float>(iy);
   const Eigen::Vector3f* p = img + static_cast<size_t>(iy) * width + ix;
@@ -37,7 +37,7 @@ inline Eigen::Vector3f interpolateDI(const Eigen::Vector3f* img, float x, float 
 }
 
 /// Bilinear interpolation of the intensity only.
-inline float interpolateI(const Eigen::Vector3f* img, float x, float y, int width) {
+[[gnu::always_inline]] inline float interpolateI(const Eigen::Vector3f* img, float x, float y, int width) {
   const int ix = static_cast<int>(x), iy = static_cast<int>(y);
   const float dx = x - static_cast<float>(ix), dy = y - static_cast<float>(iy);
   const Eigen::Vector3f* p = img + static_cast<size_t>(iy) * width + ix;

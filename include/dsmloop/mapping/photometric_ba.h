@@ -12,7 +12,7 @@
 namespace dsmloop {
 
 struct BundleAdjustmentOptions {
-  int iterations = 6;
+  int iterations = 4;
   double huber_px = 9.0;
   double outlier_rms = 16.0;    ///< observation RMS residual above which it is dropped
   double affine_prior_a = 1e4;  ///< prior weight on a (per keyframe; large with exposure times)

@@ -2,8 +2,11 @@
 // System: the whole odometry/mapping pipeline behind one entry point. Frames go in in play
 // order; poses, keyframes and map points come out. Tracking runs on every frame; a keyframe
 // triggers candidate depth search, point activation and windowed photometric bundle adjustment.
+#include <condition_variable>
 #include <memory>
+#include <mutex>
 #include <optional>
+#include <thread>
 #include <string>
 #include <vector>
 
@@ -50,6 +53,7 @@ struct SystemOptions {
   double covisible_min_ratio = 0.3; ///< share of an old keyframe's points seen by the newest one
   int active_points = 2500;         ///< active points wanted in the window
   double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
+  bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
   bool corners = true;              ///< FAST corners in the point selection
   CornerOptions corner;             ///< (corner.cell_px is set to the selection grid)
   int seed = 42;
@@ -59,7 +63,7 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe);
     v("window_size", window_size); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("corners", corners); v("corner", corner); v("seed", seed);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner); v("seed", seed);
   }
   void check() const {
     tracker.check(); selector.check(); corner.check(); ba.check(); init.check(); keyframe.check();
@@ -93,6 +97,8 @@ class System {
   void addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms = 0.0);
   /// Call for a frame that could not be read (counted, not tracked).
   void skipFrame(size_t index, int64_t t_ns);
+  /// Waits for the mapping thread to finish its work; call before reading the results.
+  void finish();
 
   const Map& map() const { return map_; }
   const std::vector<FrameRecord>& frames() const { return frames_; }
@@ -110,15 +116,36 @@ class System {
     cv::Mat image;
     double exposure;
   };
+  struct KeyframeJob {
+    ImagePyramid pyr;
+    cv::Mat image;
+    size_t index = 0;
+    int64_t t_ns = 0;
+    double exposure = 1.0;
+    SE3 T_world_cam;
+    AffineLight light;
+    size_t frame_record = 0;  ///< index into frames_ of the keyframe's own frame
+  };
+  struct ReferenceUpdate {
+    std::unique_ptr<Tracker> tracker;
+    Keyframe* kf = nullptr;
+    size_t frame_record = 0;
+  };
   void initialise(const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
+  /// The mapping work for a new keyframe (mapping thread, or the caller's in deterministic mode).
+  void mapKeyframe(KeyframeJob job);
+  void mappingLoop();
+  void waitMappingIdle();
+  /// Switches tracking to the newest published reference keyframe, if there is one.
+  void adoptReference();
+  std::unique_ptr<Tracker> makeTracker(Keyframe& ref);
   bool bootstrap(const InitResult& init);
-  void track(const ImagePyramid& pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
+  void track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
   Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
                            const SE3& T_world_cam, const AffineLight& light);
   void selectCandidates(Keyframe& kf, const cv::Mat& image);
   void traceAndActivate(Keyframe& target);
   void optimiseWindow();
-  void setTrackingReference(Keyframe& ref);
   std::vector<Keyframe*> window();
   /// Older keyframes of the current segment (outside the temporal window) that see the most of
   /// `newest`'s view: DSM's covisible part of the Local Map Covisibility Window.
@@ -136,6 +163,15 @@ class System {
   StageTimings timings_;
   int segment_ = 0;
   int ref_kf_ = -1;
+  Keyframe* ref_ptr_ = nullptr;
+  // Mapping thread: one job at a time; the tracker only submits when it is idle.
+  std::thread mapper_;
+  std::mutex job_mutex_;
+  std::condition_variable job_cv_;
+  std::optional<KeyframeJob> job_;
+  bool mapper_busy_ = false;
+  bool stop_mapper_ = false;
+  std::optional<ReferenceUpdate> published_;
   double first_rmse_ = 0;
   SE3 T_last_ref_, T_prev_ref_;  ///< last two frames relative to the reference keyframe
   bool have_motion_ = false;
