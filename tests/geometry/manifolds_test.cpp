@@ -103,14 +103,24 @@ TEST(Sim3Manifold, RejectsNonPositiveScale) {
   EXPECT_FALSE(Sim3Manifold().MinusJacobian(x.data(), J));
 }
 
+TEST(Manifolds, ParamsActMatchesTheGroups) {
+  std::mt19937 rng(26);
+  const SE3 T = SE3::exp(randomVec<6>(rng));
+  const Sim3 S = Sim3::exp(randomVec<7>(rng));
+  const Vec3 p = randomVec<3>(rng);
+  Vector x = se3Params(T), y = sim3Params(S);
+  EXPECT_LT((se3ParamsAct(x.data(), p) - T * p).norm(), 1e-12);
+  EXPECT_LT((sim3ParamsAct(y.data(), p) - S * p).norm(), 1e-12);
+  x.head<4>() *= 3.0;  // off unit norm: still the same rotation
+  EXPECT_LT((se3ParamsAct(x.data(), p) - T * p).norm(), 1e-12);
+}
+
 // Residual b - (s R a + t) on a Sim3 parameter block in dsmloop's layout.
 struct PointResidual {
   Vec3 a, b;
   template <typename T>
   bool operator()(const T* x, T* r) const {
-    const Eigen::Quaternion<T> q(x[3], x[0], x[1], x[2]);
-    const Eigen::Matrix<T, 3, 1> p = x[7] * (q.normalized() * a.cast<T>()) +
-                                     Eigen::Matrix<T, 3, 1>(x[4], x[5], x[6]);
+    const Eigen::Matrix<T, 3, 1> p = sim3ParamsAct(x, Eigen::Matrix<T, 3, 1>(a.cast<T>()));
     for (int k = 0; k < 3; ++k) r[k] = T(b[k]) - p[k];
     return true;
   }

@@ -27,6 +27,20 @@ SE3 se3FromParams(const double* x);
 /// Reads an 8-double Sim3 parameter block (the quaternion is normalised).
 Sim3 sim3FromParams(const double* x);
 
+/// For autodiff cost functors on these blocks (T = double or ceres::Jet): the transform of a point
+/// by an SE3 block (7 values) or a Sim3 block (8 values), in the layout above. The quaternion is
+/// normalised here, so a block drifting off unit norm still acts as a rotation.
+template <typename T>
+Eigen::Matrix<T, 3, 1> se3ParamsAct(const T* x, const Eigen::Matrix<T, 3, 1>& p) {
+  const Eigen::Quaternion<T> q = Eigen::Quaternion<T>(x[3], x[0], x[1], x[2]).normalized();
+  return q * p + Eigen::Matrix<T, 3, 1>(x[4], x[5], x[6]);
+}
+template <typename T>
+Eigen::Matrix<T, 3, 1> sim3ParamsAct(const T* x, const Eigen::Matrix<T, 3, 1>& p) {
+  const Eigen::Quaternion<T> q = Eigen::Quaternion<T>(x[3], x[0], x[1], x[2]).normalized();
+  return x[7] * (q * p) + Eigen::Matrix<T, 3, 1>(x[4], x[5], x[6]);
+}
+
 class SE3Manifold final : public ceres::Manifold {
  public:
   static constexpr int kAmbient = 7;
