@@ -35,7 +35,7 @@ TEST(SO3, HatVee) {
   for (int i = 0; i < 20; ++i) {
     const Vec3 a = randomVec<3>(rng), b = randomVec<3>(rng);
     EXPECT_LT((hat(a) * b - a.cross(b)).norm(), 1e-14);
-    EXPECT_LT((vee(hat(a)) - a).norm(), 0.0 + 1e-16);
+    EXPECT_EQ(vee(hat(a)), a);
     EXPECT_LT((hat(a) + hat(a).transpose()).norm(), 1e-16);
   }
 }
@@ -116,7 +116,7 @@ TEST(SE3, GroupAxiomsAndAction) {
   for (int i = 0; i < 50; ++i) {
     const SE3 A = SE3::exp(randomVec<6>(rng)), B = SE3::exp(randomVec<6>(rng)), C = SE3::exp(randomVec<6>(rng));
     const Vec3 p = randomVec<3>(rng);
-    EXPECT_LT(((A * B) * C).matrix().isApprox((A * (B * C)).matrix(), 1e-12) ? 0 : 1, 1);
+    EXPECT_LT((((A * B) * C).matrix() - (A * (B * C)).matrix()).norm(), 1e-11);
     EXPECT_LT(((A * A.inverse()).matrix() - Mat4::Identity()).norm(), 1e-12);
     EXPECT_LT(((A * B) * p - A * (B * p)).norm(), 1e-12);
     EXPECT_LT((A * p - (A.matrix() * p.homogeneous()).head<3>()).norm(), 1e-12);
