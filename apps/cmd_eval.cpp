@@ -171,6 +171,8 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
       ->capture_default_str();
   cmd->add_flag("--pairs-from-reference", args->options.pairs_from_reference,
                 "RPE in metres: measure the path on the reference, not the estimate");
+  cmd->add_option("--project-to-plane", args->options.project_to_plane,
+                  "xy|xz|yz: flatten both trajectories into a plane after alignment");
   cmd->add_flag("--all-pairs", args->options.all_pairs, "RPE: use all pairs, not only consecutive ones");
   cmd->add_flag("--strict-stamps", args->strict_stamps,
                 "refuse files with repeated timestamps (by default they are accepted with a warning, as evo does)");

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 
 #include "dsmloop/geometry/umeyama.h"
@@ -69,6 +70,9 @@ void EvalOptions::check() const {
   else
     requireOption(std::isfinite(delta) && delta > 0, "eval.delta", "must be > 0 (metres)");
   requireOption(std::isfinite(rel_delta_tol) && rel_delta_tol >= 0, "eval.rel_delta_tol", "must be >= 0");
+  requireOption(project_to_plane.empty() || project_to_plane == "xy" || project_to_plane == "xz" ||
+                    project_to_plane == "yz",
+                "eval.project_to_plane", "must be empty, xy, xz or yz");
   parsePoseRelation(pose_relation);
 }
 
@@ -228,6 +232,34 @@ Alignment alignTrajectory(Trajectory& est, const Trajectory& ref, const EvalOpti
   return res;
 }
 
+void projectToPlane(Trajectory& traj, const std::string& plane) {
+  int null_dim;
+  if (plane == "xy") null_dim = 2;
+  else if (plane == "xz") null_dim = 1;
+  else if (plane == "yz") null_dim = 0;
+  else throw InputError("projection plane '" + plane + "': expected xy, xz or yz");
+  const double eps = 4.0 * std::numeric_limits<double>::epsilon();
+  for (SE3& T : traj.T_world_cam) {
+    const Mat3 M = T.rotation();
+    // static-xyz Euler angles (R = Rz(az) Ry(ay) Rx(ax)), as transformations.euler_from_matrix
+    const double cy = std::sqrt(M(0, 0) * M(0, 0) + M(1, 0) * M(1, 0));
+    double ax, ay, az;
+    if (cy > eps) {
+      ax = std::atan2(M(2, 1), M(2, 2));
+      ay = std::atan2(-M(2, 0), cy);
+      az = std::atan2(M(1, 0), M(0, 0));
+    } else {
+      ax = std::atan2(-M(1, 2), M(1, 1));
+      ay = std::atan2(-M(2, 0), cy);
+      az = 0.0;
+    }
+    const double angle = null_dim == 0 ? ax : (null_dim == 1 ? ay : az);
+    Vec3 t = T.translation();
+    t[null_dim] = 0.0;
+    T = SE3(so3Exp(angle * Vec3::Unit(null_dim)), t);
+  }
+}
+
 double poseError(const SE3& E, PoseRelation relation) {
   switch (relation) {
     case PoseRelation::TransPart: return E.translation().norm();
@@ -366,8 +398,15 @@ EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOpti
   r.ref_matched = select(ref, r.association.ref_idx);
   r.est_aligned = select(est, r.association.est_idx);
   r.alignment = alignTrajectory(r.est_aligned, r.ref_matched, options);
+  if (!options.project_to_plane.empty()) {
+    projectToPlane(r.ref_matched, options.project_to_plane);
+    projectToPlane(r.est_aligned, options.project_to_plane);
+  }
+  const std::string suffix = "\n(" + alignmentTitle(options) + ")" +
+                             (options.project_to_plane.empty() ? std::string()
+                                                               : "\n(projected to " + options.project_to_plane + " plane)");
   r.ape = computeApe(r.ref_matched, r.est_aligned, rel);
-  r.ape.title += "\n(" + alignmentTitle(options) + ")";
+  r.ape.title += suffix;
   const IndexPairs pairs = rpePairs(r.ref_matched, r.est_aligned, options);
   const std::string what =
       options.delta_unit == "m"
@@ -376,7 +415,7 @@ EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOpti
           : fmt::format("for delta = {} (frames) using {} pairs", options.delta, options.all_pairs ? "all" : "consecutive");
   if (!pairs.empty()) {
     r.rpe = computeRpe(r.ref_matched, r.est_aligned, rel, pairs, what);
-    r.rpe.title += "\n(" + alignmentTitle(options) + ")";
+    r.rpe.title += suffix;
   } else {
     r.rpe.name = "RPE";
     r.rpe.unit = unitOf(rel);

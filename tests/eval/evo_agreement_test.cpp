@@ -28,6 +28,7 @@ struct EvoCase {
   double rmse, mean, median, std, min, max;
   double delta_m = 0.0;  ///< > 0: RPE pairs by metres of path instead of frames
   bool from_ref = false;  ///< path measured on the reference
+  const char* plane = "";  ///< project_to_plane
 };
 
 // clang-format off
@@ -70,6 +71,12 @@ const EvoCase kCases[] = {
    36, 0.776595470955172, 0.6457369448849124, 0.484022198517278, 0.4314212831082689, 0.14827781877886434, 1.8068616572645033, 100.0, true},
   {"fr1_rgbdslam_rpe_10cm_all", "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt", true, "trans_part", true, false, false, -1, 1, true,
    728, 0.013291982122954692, 0.011531665966548489, 0.010487808708041136, 0.006610406098939341, 0.00037822826434926116, 0.04433832445132771, 0.1, false},
+  {"fr1_rgbdslam_se3_xy_deg", "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt", false, "angle_deg", true, false, false, -1, 1, false,
+   785, 1.2660055112013249, 1.2305883736231262, 1.2074507354083095, 0.2973587212370216, 0.20716891287192934, 2.49926455136371, 0.0, false, "xy"},
+  {"kitti_orb_sim3_xz", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", false, "trans_part", true, true, false, -1, 1, false,
+   4541, 0.7567935168060613, 0.6698571777181812, 0.6146659692641491, 0.3521757920969575, 0.013711658489606293, 2.6695178755766906, 0.0, false, "xz"},
+  {"kitti_orb_sim3_xz_rpe_deg", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "angle_deg", true, true, false, -1, 1, false,
+   4540, 0.09848461410457121, 0.03272953547627282, 0.015873602212508026, 0.09288701051726073, 2.2922278059532043e-05, 2.1802568143865657, 0.0, false, "xz"},
   {"fr2_orb_rpe_50cm_all_ref", "fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt", true, "trans_part", true, true, false, -1, 1, true,
    1981, 0.009058099357348179, 0.008416627849658081, 0.008207821631050003, 0.0033480650543189073, 0.00024369258108985286, 0.021789638314770095, 0.5, true},
 };
@@ -94,6 +101,7 @@ TEST_P(EvoAgreement, SameStatistics) {
   o.delta = c.delta_m > 0 ? c.delta_m : c.delta;
   o.delta_unit = c.delta_m > 0 ? "m" : "f";
   o.pairs_from_reference = c.from_ref;
+  o.project_to_plane = c.plane;
   o.all_pairs = c.all_pairs;
   const EvalResult r = evaluate(ref, est, o);
   const MetricResult& m = c.rpe ? r.rpe : r.ape;

@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 from evo.core import metrics, sync
-from evo.core.trajectory import PosePath3D, PoseTrajectory3D
+from evo.core.trajectory import Plane, PosePath3D, PoseTrajectory3D
 from evo.main_ape import ape
 from evo.main_rpe import rpe
 
@@ -99,13 +99,20 @@ CASES = [
      "rpe", "angle_deg", True, True, False, -1, "100mref", False),
     ("fr1_rgbdslam_rpe_10cm_all", tum, "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt",
      "rpe", "trans_part", True, False, False, -1, "0.1m", True),
+    ("fr1_rgbdslam_se3_xy_deg", tum, "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt",
+     "ape", "angle_deg", True, False, False, -1, 1, False, "xy"),
+    ("kitti_orb_sim3_xz", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
+     "ape", "trans_part", True, True, False, -1, 1, False, "xz"),
+    ("kitti_orb_sim3_xz_rpe_deg", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
+     "rpe", "angle_deg", True, True, False, -1, 1, False, "xz"),
     ("fr2_orb_rpe_50cm_all_ref", tum, "fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt",
      "rpe", "trans_part", True, True, False, -1, "0.5mref", True),
 ]
 
 
 def main(folder):
-    for (name, reader, ref_f, est_f, metric, rel, align, scale, origin, n, delta, all_pairs) in CASES:
+    for (name, reader, ref_f, est_f, metric, rel, align, scale, origin, n, delta, all_pairs, *plane) in CASES:
+        plane = {"xy": Plane.XY, "xz": Plane.XZ, "yz": Plane.YZ}[plane[0]] if plane else None
         if reader is None:
             ref, est = euroc(f"{folder}/{ref_f}"), tum(f"{folder}/{est_f}")
         else:
@@ -114,7 +121,7 @@ def main(folder):
             ref, est = sync.associate_trajectories(ref, est, 0.01, 0.0)
         if metric == "ape":
             res = ape(ref, est, REL[rel], align=align, correct_scale=scale, n_to_align=n,
-                      align_origin=origin)
+                      align_origin=origin, project_to_plane=plane)
         else:
             unit, from_ref = metrics.Unit.frames, False
             if isinstance(delta, str):
@@ -122,7 +129,8 @@ def main(folder):
                 delta = float(delta.replace("ref", "").rstrip("m"))
                 unit = metrics.Unit.meters
             res = rpe(ref, est, REL[rel], delta, unit, all_pairs=all_pairs, pairs_from_reference=from_ref,
-                      align=align, correct_scale=scale, n_to_align=n, align_origin=origin)
+                      align=align, correct_scale=scale, n_to_align=n, align_origin=origin,
+                      project_to_plane=plane)
         s = res.stats
         print(f'{{"{name}", {len(res.np_arrays["error_array"])}, {s["rmse"]!r}, {s["mean"]!r}, '
               f'{s["median"]!r}, {s["std"]!r}, {s["min"]!r}, {s["max"]!r}}},')

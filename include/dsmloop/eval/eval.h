@@ -47,6 +47,7 @@ struct EvalOptions {
   bool all_pairs = false;      ///< RPE: every i, not only i = 0, delta, 2 delta, ... (evo --all_pairs)
   double rel_delta_tol = 0.1;  ///< RPE, metres with all_pairs: accept |path - delta| <= tol * delta
   bool pairs_from_reference = false;  ///< RPE, metres: measure the path on the reference (evo --pairs_from_reference)
+  std::string project_to_plane;  ///< "", "xy", "xz" or "yz": flatten both after alignment (evo --project_to_plane)
 
   template <class V>
   void visit(V& v) {
@@ -54,6 +55,7 @@ struct EvalOptions {
     v("correct_scale", correct_scale); v("align_origin", align_origin); v("n_to_align", n_to_align);
     v("pose_relation", pose_relation); v("delta", delta); v("delta_unit", delta_unit);
     v("all_pairs", all_pairs); v("rel_delta_tol", rel_delta_tol); v("pairs_from_reference", pairs_from_reference);
+    v("project_to_plane", project_to_plane);
   }
   void check() const;
 };
@@ -89,6 +91,11 @@ struct Alignment {
 /// p -> S_ref_est * p, rotations R -> R(S_ref_est) * R. Throws InputError when scale is requested
 /// but the estimate's positions all coincide.
 Alignment alignTrajectory(Trajectory& est, const Trajectory& ref, const EvalOptions& options);
+/// Projects every pose into a plane as evo does: the normal coordinate of the position is zeroed and
+/// the rotation replaced by the rotation about the normal by the matching static-xyz Euler angle.
+/// plane: "xy", "xz" or "yz"; throws InputError otherwise.
+void projectToPlane(Trajectory& traj, const std::string& plane);
+
 /// Human-readable description of the alignment, as in evo's titles.
 std::string alignmentTitle(const EvalOptions& options);
 
