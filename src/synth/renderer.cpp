@@ -49,6 +49,10 @@ struct CamQuad {
   float dir[3];
   float cos_ext, sin_ext, ext;
   bool contains_camera;
+  float near;  // lower bound of the distance from the camera to any point of the quad
+  // Unit normals of the 4 planes through the camera and the quad's edges, pointing inwards: a
+  // ray hits the quad only if it is on the inner side of all four.
+  float edge[4][3];
 };
 
 inline float dot3(const float* a, const float* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
@@ -59,9 +63,12 @@ struct Sample {
   float s, r, denom;
 };
 
-inline Sample castRay(const float* d, const CamQuad* quads, const int* cand, int ncand) {
+/// Candidates are sorted by `near` (a lower bound of their distance), so the loop stops as soon
+/// as no remaining candidate can be nearer than the best hit.
+inline Sample castRay(const float* d, const CamQuad* quads, const int* cand, const float* near, int ncand) {
   Sample best{std::numeric_limits<float>::infinity(), -1, 0, 0, 0};
   for (int k = 0; k < ncand; ++k) {
+    if (near[k] >= best.t) break;
     const CamQuad& q = quads[cand[k]];
     const float denom = dot3(d, q.n);
     if (denom >= 0.f) continue;
@@ -191,6 +198,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
     const double radius = 0.5 * std::max((q.edge_u + q.edge_v).norm(), (q.edge_u - q.edge_v).norm()) * 1.0001 + 1e-6;
     const double dist = centre.norm();
     c.contains_camera = dist <= radius;
+    c.near = static_cast<float>(std::max(0.0, dist - radius));
     if (!c.contains_camera) {
       const Vec3 u = centre / dist;
       const double ext = std::asin(radius / dist);
@@ -199,11 +207,24 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
       c.sin_ext = static_cast<float>(std::sin(ext));
       c.ext = static_cast<float>(ext);
     }
+    {
+      const Vec3 eu = R * q.edge_u, ev = R * q.edge_v;
+      const Vec3 p[4] = {o, o + eu, o + eu + ev, o + ev};
+      const Vec3 mid = o + 0.5 * (eu + ev);
+      for (int e = 0; e < 4; ++e) {
+        Vec3 m = p[e].cross(p[(e + 1) % 4]);
+        const double len = m.norm();
+        m = len > 1e-12 ? Vec3(m / len) : Vec3::Zero();
+        if (m.dot(mid) < 0) m = -m;
+        for (int k = 0; k < 3; ++k) c.edge[e][k] = static_cast<float>(m[k]);
+      }
+    }
     if (o.dot(n) < 0) front.push_back(static_cast<int>(i));
   }
 
   const int ntiles = static_cast<int>(tiles_.size());
   std::vector<std::vector<int>> cand(static_cast<size_t>(ntiles));
+  std::vector<std::vector<float>> cand_near(static_cast<size_t>(ntiles));
   const CamQuad* Q = cq.data();
   tbb::parallel_for(0, ntiles, [&](int ti) {
     const Tile& tile = tiles_[static_cast<size_t>(ti)];
@@ -216,16 +237,27 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
         const float cos_sum = tile.cos_half * q.cos_ext - sin_half * q.sin_ext;
         const bool wide = tile.half + q.ext >= 3.14159f;
         if (!wide && dot3(tile.axis, q.dir) < cos_sum) continue;
+        // The tile's cone lies entirely outside one of the quad's edge planes (with a margin).
+        bool outside = false;
+        for (int e = 0; e < 4 && !outside; ++e) outside = dot3(tile.axis, q.edge[e]) < -sin_half - 1e-4f;
+        if (outside) continue;
       }
       list.push_back(qi);
     }
+    // Nearest first (ties by index: deterministic).
+    std::sort(list.begin(), list.end(), [&](int a, int b) {
+      return Q[a].near < Q[b].near || (Q[a].near == Q[b].near && a < b);
+    });
+    std::vector<float>& near = cand_near[static_cast<size_t>(ti)];
+    near.resize(list.size());
+    for (size_t k = 0; k < list.size(); ++k) near[k] = Q[list[k]].near;
     for (int y = tile.y0; y < tile.y1; ++y) {
       float* irr = irradiance.ptr<float>(y);
       int* id = ids.ptr<int>(y);
       float* tt = tmat.ptr<float>(y);
       for (int x = tile.x0; x < tile.x1; ++x) {
         const float* d = camera_.ray(x, y);
-        const Sample s = castRay(d, Q, list.data(), static_cast<int>(list.size()));
+        const Sample s = castRay(d, Q, list.data(), near.data(), static_cast<int>(list.size()));
         irr[x] = shade(Q, s, camera_.pixelAngle(x, y));
         id[x] = s.quad;
         tt[x] = s.quad >= 0 ? s.t * d[2] : 0.f;
@@ -236,18 +268,26 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   if (edge_antialiasing) {
     // Pixels whose 4-neighbours see another quad: average 4 rotated-grid sub-pixel rays.
     static const float kOff[4][2] = {{0.125f, 0.375f}, {0.375f, -0.125f}, {-0.125f, -0.375f}, {-0.375f, 0.125f}};
+    // Pieces of one split surface meet without an edge: compare surfaces, not quads.
+    std::vector<int> surface(quads.size() + 1);
+    surface[0] = -1;
+    for (size_t i = 0; i < quads.size(); ++i) surface[i + 1] = quads[i].surface;
+    const int* surf = surface.data() + 1;  // surf[-1] = -1 (no hit)
     cv::Mat out = irradiance.clone();
     tbb::parallel_for(0, ntiles, [&](int ti) {
       const Tile& tile = tiles_[static_cast<size_t>(ti)];
       const std::vector<int>& list = cand[static_cast<size_t>(ti)];
+      const std::vector<float>& near = cand_near[static_cast<size_t>(ti)];
       for (int y = tile.y0; y < tile.y1; ++y) {
         const int* id = ids.ptr<int>(y);
         const int* up = ids.ptr<int>(std::max(0, y - 1));
         const int* dn = ids.ptr<int>(std::min(h - 1, y + 1));
         float* o = out.ptr<float>(y);
         for (int x = tile.x0; x < tile.x1; ++x) {
-          const int c = id[x];
-          if (up[x] == c && dn[x] == c && id[std::max(0, x - 1)] == c && id[std::min(w - 1, x + 1)] == c) continue;
+          const int c = surf[id[x]];
+          if (surf[up[x]] == c && surf[dn[x]] == c && surf[id[std::max(0, x - 1)]] == c &&
+              surf[id[std::min(w - 1, x + 1)]] == c)
+            continue;
           float acc = 0.f;
           for (const auto& off : kOff) {
             // Sub-pixel ray by bilinear interpolation of the ray table (the distortion is smooth).
@@ -264,7 +304,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
               d[k] = (1 - ay) * ((1 - ax) * r00[k] + ax * r10[k]) + ay * ((1 - ax) * r01[k] + ax * r11[k]);
             const float inv = 1.f / std::sqrt(dot3(d, d));
             for (float& e : d) e *= inv;
-            const Sample s = castRay(d, Q, list.data(), static_cast<int>(list.size()));
+            const Sample s = castRay(d, Q, list.data(), near.data(), static_cast<int>(list.size()));
             acc += shade(Q, s, camera_.pixelAngle(x, y));
           }
           o[x] = 0.25f * acc;
@@ -313,7 +353,7 @@ cv::Mat Renderer::formImage(const cv::Mat& irradiance, const RealismOptions& re,
       if (!linear) b = std::pow(b, inv_gamma);
       float g = 255.f * b;
       if (re.noise_sigma > 0) g += static_cast<float>(re.noise_sigma * rng.normal());
-      out[x] = static_cast<uint8_t>(std::clamp(std::lround(g), 0L, 255L));
+      out[x] = static_cast<uint8_t>(std::clamp(g, 0.f, 255.f) + 0.5f);  // round half up (g >= 0)
     }
   });
   return img;

@@ -26,6 +26,7 @@ int Scene::addTexture(Texture t) {
 int Scene::addQuad(Quad q) {
   q.id = static_cast<int>(quads_.size());
   if (q.object < 0) q.object = newObject();
+  if (q.surface < 0) q.surface = newSurface();
   quads_.push_back(q);
   finalized_ = false;
   return q.id;
@@ -35,6 +36,7 @@ void Scene::addQuadSplit(const Quad& q, double max_piece_m) {
   const int ku = std::max(1, static_cast<int>(std::ceil(q.edge_u.norm() / max_piece_m - 1e-9)));
   const int kv = std::max(1, static_cast<int>(std::ceil(q.edge_v.norm() / max_piece_m - 1e-9)));
   const int object = q.object >= 0 ? q.object : newObject();
+  const int surface = newSurface();
   for (int j = 0; j < kv; ++j)
     for (int i = 0; i < ku; ++i) {
       Quad p = q;
@@ -46,6 +48,7 @@ void Scene::addQuadSplit(const Quad& q, double max_piece_m) {
       p.du = q.du / ku;
       p.dv = q.dv / kv;
       p.object = object;
+      p.surface = surface;
       addQuad(p);
     }
 }

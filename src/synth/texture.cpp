@@ -326,36 +326,32 @@ Texture Texture::fromImage(const cv::Mat& image, int size) {
     }
     t.levels_.push_back(next);
   }
-  t.buildBlocked();
+  t.buildPadded();
   return t;
 }
 
-void Texture::buildBlocked() {
-  blocked_.clear();
+void Texture::buildPadded() {
+  padded_.clear();
   for (const cv::Mat& m : levels_) {
     const int n = m.cols;
-    Level L;
-    L.mask = static_cast<unsigned>(n - 1);
-    L.blocked = n >= 8;
-    L.row_shift = L.blocked ? static_cast<unsigned>(std::log2(n / 8) + 0.5) : 0;
-    std::vector<float> b(static_cast<size_t>(n) * n);
-    for (int y = 0; y < n; ++y)
-      for (int x = 0; x < n; ++x) b[L.index(static_cast<unsigned>(x), static_cast<unsigned>(y))] = m.at<float>(y, x);
-    blocked_.push_back(std::move(b));
+    const size_t stride = static_cast<size_t>(n) + 1;
+    std::vector<float> b(stride * (n + 1));
+    for (int y = 0; y <= n; ++y)
+      for (int x = 0; x <= n; ++x) b[static_cast<size_t>(y) * stride + x] = m.at<float>(y % n, x % n);
+    padded_.push_back(std::move(b));
   }
   relink();
 }
 
 void Texture::relink() {
   info_.clear();
-  for (size_t i = 0; i < levels_.size() && i < blocked_.size(); ++i) {
+  for (size_t i = 0; i < levels_.size() && i < padded_.size(); ++i) {
     const int n = levels_[i].cols;
     Level L;
     L.mask = static_cast<unsigned>(n - 1);
-    L.blocked = n >= 8;
-    L.row_shift = L.blocked ? static_cast<unsigned>(std::log2(n / 8) + 0.5) : 0;
+    L.stride = static_cast<size_t>(n) + 1;
     L.scale = 1.0f / static_cast<float>(1u << i);
-    L.data = blocked_[i].data();
+    L.data = padded_[i].data();
     info_.push_back(L);
   }
 }

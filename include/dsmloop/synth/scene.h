@@ -19,17 +19,17 @@ namespace dsmloop::synth {
 class Texture {
  public:
   Texture() = default;
-  Texture(const Texture& o) : levels_(o.levels_), blocked_(o.blocked_) { relink(); }
-  Texture(Texture&& o) noexcept : levels_(std::move(o.levels_)), blocked_(std::move(o.blocked_)) { relink(); }
+  Texture(const Texture& o) : levels_(o.levels_), padded_(o.padded_) { relink(); }
+  Texture(Texture&& o) noexcept : levels_(std::move(o.levels_)), padded_(std::move(o.padded_)) { relink(); }
   Texture& operator=(const Texture& o) {
     levels_ = o.levels_;
-    blocked_ = o.blocked_;
+    padded_ = o.padded_;
     relink();
     return *this;
   }
   Texture& operator=(Texture&& o) noexcept {
     levels_ = std::move(o.levels_);
-    blocked_ = std::move(o.blocked_);
+    padded_ = std::move(o.padded_);
     relink();
     return *this;
   }
@@ -57,12 +57,11 @@ class Texture {
     const int xi = floorToInt(x), yi = floorToInt(y);
     const float ax = x - static_cast<float>(xi), ay = y - static_cast<float>(yi);
     const unsigned x0 = static_cast<unsigned>(xi) & L.mask, y0 = static_cast<unsigned>(yi) & L.mask;
-    const unsigned x1 = (x0 + 1) & L.mask, y1 = (y0 + 1) & L.mask;
-    const float* d = L.data;
-    const float v00 = d[L.index(x0, y0)], v10 = d[L.index(x1, y0)];
-    const float v01 = d[L.index(x0, y1)], v11 = d[L.index(x1, y1)];
-    const float a = v00 + ax * (v10 - v00);
-    const float b = v01 + ax * (v11 - v01);
+    // Padded rows and an extra row: the right and lower neighbours need no wrapping.
+    const float* r0 = L.data + static_cast<size_t>(y0) * L.stride + x0;
+    const float* r1 = r0 + L.stride;
+    const float a = r0[0] + ax * (r0[1] - r0[0]);
+    const float b = r1[0] + ax * (r1[1] - r1[0]);
     return a + ay * (b - a);
   }
   static int floorToInt(float x) {
@@ -71,23 +70,18 @@ class Texture {
   }
 
  private:
-  /// Texels of levels >= 8 x 8 are stored in 8x8 blocks (cache- and TLB-friendly in every
-  /// direction); smaller levels row by row.
+  /// Each level is also stored with one extra (wrapped) column and row, so that bilinear
+  /// lookups need no wrapping of the right and lower neighbours.
   struct Level {
     const float* data = nullptr;
-    unsigned mask = 0;        // size - 1
-    unsigned row_shift = 0;   // log2(size / 8) for blocked levels
-    bool blocked = false;
-    float scale = 1.f;        // 2^-level
-    size_t index(unsigned x, unsigned y) const {
-      if (!blocked) return static_cast<size_t>(y) * (mask + 1) + x;
-      return ((static_cast<size_t>(y >> 3) << row_shift) + (x >> 3)) * 64 + ((y & 7u) << 3) + (x & 7u);
-    }
+    unsigned mask = 0;    // size - 1
+    size_t stride = 0;    // size + 1
+    float scale = 1.f;    // 2^-level
   };
-  void buildBlocked();
-  void relink();  // info_ from levels_ / blocked_
+  void buildPadded();
+  void relink();  // info_ from levels_ / padded_
   std::vector<cv::Mat> levels_;               // CV_32F, level 0 first
-  std::vector<std::vector<float>> blocked_;   // the same texels, in the layout of info_
+  std::vector<std::vector<float>> padded_;   // the same texels, in the layout of info_
   std::vector<Level> info_;
 };
 
@@ -110,6 +104,7 @@ struct Quad {
   float albedo_gain = 1.0f, albedo_offset = 0.0f;  ///< albedo = offset + gain * texture
   int id = -1;               ///< set by Scene::addQuad (index)
   int object = -1;           ///< which object (wall, box, poster) it belongs to; for tests/debug
+  int surface = -1;          ///< pieces of one split quad share it (no geometric edge between them)
 
   Vec3 normal() const { return edge_u.cross(edge_v).normalized(); }
   Vec3 point(double s, double r) const { return origin + s * edge_u + r * edge_v; }
@@ -146,6 +141,7 @@ class Scene {
   void addLight(const PointLight& l) { lights_.push_back(l); }
   void setAmbient(double a) { ambient_ = a; }
   int newObject() { return next_object_++; }
+  int newSurface() { return next_surface_++; }
 
   /// Bakes the light maps (call after adding everything; the renderer requires it).
   void finalize(double lightmap_cell_m = 0.1);
@@ -212,6 +208,7 @@ class Scene {
   std::vector<PointLight> lights_;
   double ambient_ = 0.25;
   int next_object_ = 0;
+  int next_surface_ = 0;
   bool finalized_ = false;
 };
 
