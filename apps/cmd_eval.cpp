@@ -164,13 +164,13 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
   cmd->add_option("--t-offset", args->options.offset_s, "offset added to the estimate's timestamps [s]")
       ->capture_default_str();
   cmd->add_option("--delta", args->options.delta, "RPE pair distance (in --delta-unit)")->capture_default_str();
-  cmd->add_option("--delta-unit", args->options.delta_unit, "f (frames) or m (metres of travelled path)")
+  cmd->add_option("--delta-unit", args->options.delta_unit, "f (frames), m (metres of travelled path), d/r (degrees/radians of rotation)")
       ->capture_default_str();
   cmd->add_option("--rel-delta-tol", args->options.rel_delta_tol,
-                  "RPE in metres with --all-pairs: relative tolerance of the path length")
+                  "RPE in m/d/r with --all-pairs: relative tolerance of the pair distance")
       ->capture_default_str();
   cmd->add_flag("--pairs-from-reference", args->options.pairs_from_reference,
-                "RPE in metres: measure the path on the reference, not the estimate");
+                "RPE in m/d/r: measure the pair distance on the reference, not the estimate");
   cmd->add_option("--project-to-plane", args->options.project_to_plane,
                   "xy|xz|yz: flatten both trajectories into a plane after alignment");
   cmd->add_flag("--all-pairs", args->options.all_pairs, "RPE: use all pairs, not only consecutive ones");

@@ -63,12 +63,16 @@ void EvalOptions::check() const {
   requireOption(n_to_align == -1 || n_to_align >= 1, "eval.n_to_align", "must be -1 (all) or >= 1");
   requireOption(!(align && align_origin), "eval.align_origin", "cannot be combined with align");
   requireOption(!(correct_scale && align_origin), "eval.align_origin", "cannot be combined with correct_scale");
-  requireOption(delta_unit == "f" || delta_unit == "m", "eval.delta_unit", "must be f (frames) or m (metres)");
+  requireOption(delta_unit == "f" || delta_unit == "m" || delta_unit == "d" || delta_unit == "r", "eval.delta_unit",
+                "must be f (frames), m (metres), d (degrees) or r (radians)");
   if (delta_unit == "f")
     requireOption(delta >= 1 && delta <= 1e9 && delta == std::floor(delta), "eval.delta",
                   "must be an integer >= 1 for frames");
-  else
+  else if (delta_unit == "m")
     requireOption(std::isfinite(delta) && delta > 0, "eval.delta", "must be > 0 (metres)");
+  else
+    requireOption(std::isfinite(delta) && delta > 0 && delta <= (delta_unit == "d" ? 180.0 : M_PI), "eval.delta",
+                  delta_unit == "d" ? "must be in (0, 180] degrees" : "must be in (0, pi] radians");
   requireOption(std::isfinite(rel_delta_tol) && rel_delta_tol >= 0, "eval.rel_delta_tol", "must be >= 0");
   requireOption(project_to_plane.empty() || project_to_plane == "xy" || project_to_plane == "xz" ||
                     project_to_plane == "yz",
@@ -356,6 +360,34 @@ IndexPairs rpePairsByPath(const Trajectory& traj, double delta_m, double tol_m, 
   return pairs;
 }
 
+IndexPairs rpePairsByAngle(const Trajectory& traj, double delta_rad, double tol_rad, bool all_pairs) {
+  IndexPairs pairs;
+  const size_t n = traj.size();
+  const auto angle = [&](size_t i, size_t j) {
+    return so3Log(traj.T_world_cam[i].quat().conjugate() * traj.T_world_cam[j].quat()).norm();
+  };
+  if (all_pairs) {
+    const double lo = delta_rad - tol_rad, hi = delta_rad + tol_rad;
+    for (size_t i = 0; i + 1 < n; ++i)
+      for (size_t j = i + 1; j < n; ++j) {
+        const double a = angle(i, j);
+        if (lo <= a && a <= hi) pairs.emplace_back(i, j);
+      }
+    return pairs;
+  }
+  double accumulated = 0.0;
+  size_t start = 0;
+  for (size_t i = 0; i + 1 < n; ++i) {
+    accumulated += angle(i, i + 1);
+    if (accumulated >= delta_rad) {
+      pairs.emplace_back(start, i + 1);
+      accumulated = 0.0;
+      start = i + 1;
+    }
+  }
+  return pairs;
+}
+
 MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation,
                         const IndexPairs& pairs, const std::string& what) {
   if (ref.size() != est.size()) throw std::invalid_argument("computeRpe: trajectories differ in length");
@@ -383,8 +415,12 @@ MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelati
 }
 
 IndexPairs rpePairs(const Trajectory& ref, const Trajectory& est, const EvalOptions& o) {
-  if (o.delta_unit == "m")
-    return rpePairsByPath(o.pairs_from_reference ? ref : est, o.delta, o.delta * o.rel_delta_tol, o.all_pairs);
+  const Trajectory& base = o.pairs_from_reference ? ref : est;
+  if (o.delta_unit == "m") return rpePairsByPath(base, o.delta, o.delta * o.rel_delta_tol, o.all_pairs);
+  if (o.delta_unit == "d" || o.delta_unit == "r") {
+    const double k = o.delta_unit == "d" ? M_PI / 180.0 : 1.0;
+    return rpePairsByAngle(base, o.delta * k, o.delta * o.rel_delta_tol * k, o.all_pairs);
+  }
   return rpePairsByFrames(est.size(), static_cast<int>(o.delta), o.all_pairs);
 }
 
@@ -408,11 +444,14 @@ EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOpti
   r.ape = computeApe(r.ref_matched, r.est_aligned, rel);
   r.ape.title += suffix;
   const IndexPairs pairs = rpePairs(r.ref_matched, r.est_aligned, options);
+  const char* unit_name = options.delta_unit == "m"   ? "m"
+                          : options.delta_unit == "d" ? "deg"
+                          : options.delta_unit == "r" ? "rad"
+                                                      : "frames";
   const std::string what =
-      options.delta_unit == "m"
-          ? fmt::format("for delta = {} (m) using {} pairs{}", options.delta, options.all_pairs ? "all" : "consecutive",
-                        options.pairs_from_reference ? " (path of the reference)" : "")
-          : fmt::format("for delta = {} (frames) using {} pairs", options.delta, options.all_pairs ? "all" : "consecutive");
+      fmt::format("for delta = {} ({}) using {} pairs{}", options.delta, unit_name,
+                  options.all_pairs ? "all" : "consecutive",
+                  options.pairs_from_reference && options.delta_unit != "f" ? " (from the reference)" : "");
   if (!pairs.empty()) {
     r.rpe = computeRpe(r.ref_matched, r.est_aligned, rel, pairs, what);
     r.rpe.title += suffix;

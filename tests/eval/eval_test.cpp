@@ -239,6 +239,23 @@ TEST(Rpe, PairsByTravelledPath) {
   EXPECT_THROW(o.check(), InputError);
 }
 
+TEST(Rpe, PairsByRotationAngle) {
+  Trajectory turn;
+  for (int i = 0; i < 10; ++i) turn.push_back(i * 100 * kMs, SE3(so3Exp(Vec3(0, 0, 0.1 * i)), Vec3(i, 0, 0)));
+  // consecutive: 0.1 rad per step accumulates to >= 0.25 rad after 3 steps, then restarts
+  EXPECT_EQ(rpePairsByAngle(turn, 0.25, 0.0, false), (IndexPairs{{0, 3}, {3, 6}, {6, 9}}));
+  // all pairs: the direct angle between i and j is 0.1 (j - i); within 0.3 +- 0.03 only j = i + 3
+  const IndexPairs all = rpePairsByAngle(turn, 0.3, 0.03, true);
+  ASSERT_EQ(all.size(), 7u);
+  for (size_t i = 0; i < all.size(); ++i) EXPECT_EQ(all[i], (std::pair<size_t, size_t>{i, i + 3}));
+  EvalOptions o;
+  o.delta_unit = "d";
+  o.delta = 190;
+  EXPECT_THROW(o.check(), InputError);  // an angle between two rotations is at most 180 degrees
+  o.delta = 10;
+  o.check();
+}
+
 TEST(PoseError, Relations) {
   const SE3 E(so3Exp(Vec3(0, 0, 0.5)), Vec3(3, 4, 0));
   EXPECT_DOUBLE_EQ(poseError(E, PoseRelation::TransPart), 5.0);

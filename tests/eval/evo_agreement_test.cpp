@@ -26,8 +26,9 @@ struct EvoCase {
   // evo's figures
   size_t count;
   double rmse, mean, median, std, min, max;
-  double delta_m = 0.0;  ///< > 0: RPE pairs by metres of path instead of frames
-  bool from_ref = false;  ///< path measured on the reference
+  double delta_x = 0.0;   ///< > 0: RPE pair distance in delta_unit instead of frames
+  bool from_ref = false;   ///< pair distance measured on the reference
+  const char* unit = "f";  ///< delta_unit for delta_x: m, d or r
   const char* plane = "";  ///< project_to_plane
 };
 
@@ -56,7 +57,7 @@ const EvoCase kCases[] = {
   {"kitti_orb_sim3", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", false, "trans_part", true, true, false, -1, 1, false,
    4541, 0.9377090736114021, 0.8726926319693074, 0.8446910134862976, 0.34308290082666193, 0.17951466688000844, 2.6934998636134546},
   {"kitti_orb_rpe_100m_plain_evo", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "trans_part", true, true, false, -1, 1, false,
-   36, 1.1071813998773028, 0.9753257786517318, 0.8701839876214182, 0.5240136236126473, 0.13415402920838987, 2.658951182273257, 100.0, false},
+   36, 1.1071813998773028, 0.9753257786517318, 0.8701839876214182, 0.5240136236126473, 0.13415402920838987, 2.658951182273257, 100.0, false, "m"},
   {"kitti_sptam_se3", "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt", false, "trans_part", true, false, false, -1, 1, false,
    4541, 3.7384879075826114, 3.4909766330848684, 3.6425846417432637, 1.3376748418045579, 0.6947873474062779, 7.768977406571301},
   {"kitti_sptam_rpe_d10", "KITTI_00_gt.txt", "KITTI_00_SPTAM.txt", true, "trans_part", true, false, false, -1, 10, false,
@@ -66,19 +67,23 @@ const EvoCase kCases[] = {
   {"v102_sim3_rpe_rad", "V102_groundtruth.csv", "V102.txt", true, "angle_rad", true, true, false, -1, 1, false,
    797, 0.006241569587237648, 0.0015686251502681399, 0.0005764828193764827, 0.006041242094989754, 5.354227936179266e-05, 0.08620451632265395},
   {"kitti_orb_rpe_100m", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "trans_part", true, true, false, -1, 1, false,
-   36, 1.1071811484779495, 0.9753259089046293, 0.8701849751661406, 0.5240128499992246, 0.1341559565857515, 2.6589479036391737, 100.0, false},
+   36, 1.1071811484779495, 0.9753259089046293, 0.8701849751661406, 0.5240128499992246, 0.1341559565857515, 2.6589479036391737, 100.0, false, "m"},
   {"kitti_orb_rpe_100m_ref_deg", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "angle_deg", true, true, false, -1, 1, false,
-   36, 0.776595470955172, 0.6457369448849124, 0.484022198517278, 0.4314212831082689, 0.14827781877886434, 1.8068616572645033, 100.0, true},
+   36, 0.776595470955172, 0.6457369448849124, 0.484022198517278, 0.4314212831082689, 0.14827781877886434, 1.8068616572645033, 100.0, true, "m"},
   {"fr1_rgbdslam_rpe_10cm_all", "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt", true, "trans_part", true, false, false, -1, 1, true,
-   728, 0.013291982122954692, 0.011531665966548489, 0.010487808708041136, 0.006610406098939341, 0.00037822826434926116, 0.04433832445132771, 0.1, false},
+   728, 0.013291982122954692, 0.011531665966548489, 0.010487808708041136, 0.006610406098939341, 0.00037822826434926116, 0.04433832445132771, 0.1, false, "m"},
   {"fr1_rgbdslam_se3_xy_deg", "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt", false, "angle_deg", true, false, false, -1, 1, false,
-   785, 1.2660055112013249, 1.2305883736231262, 1.2074507354083095, 0.2973587212370216, 0.20716891287192934, 2.49926455136371, 0.0, false, "xy"},
+   785, 1.2660055112013249, 1.2305883736231262, 1.2074507354083095, 0.2973587212370216, 0.20716891287192934, 2.49926455136371, 0.0, false, "f", "xy"},
   {"kitti_orb_sim3_xz", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", false, "trans_part", true, true, false, -1, 1, false,
-   4541, 0.7567935168060613, 0.6698571777181812, 0.6146659692641491, 0.3521757920969575, 0.013711658489606293, 2.6695178755766906, 0.0, false, "xz"},
+   4541, 0.7567935168060613, 0.6698571777181812, 0.6146659692641491, 0.3521757920969575, 0.013711658489606293, 2.6695178755766906, 0.0, false, "f", "xz"},
   {"kitti_orb_sim3_xz_rpe_deg", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "angle_deg", true, true, false, -1, 1, false,
-   4540, 0.09848461410457121, 0.03272953547627282, 0.015873602212508026, 0.09288701051726073, 2.2922278059532043e-05, 2.1802568143865657, 0.0, false, "xz"},
+   4540, 0.09848461410457121, 0.03272953547627282, 0.015873602212508026, 0.09288701051726073, 2.2922278059532043e-05, 2.1802568143865657, 0.0, false, "f", "xz"},
+  {"kitti_orb_rpe_10deg", "KITTI_00_gt.txt", "KITTI_00_ORB.txt", true, "trans_part", true, true, false, -1, 1, false,
+   316, 0.28577234324344825, 0.18535156797307312, 0.09210591880378874, 0.21751006508383572, 0.007551598595310547, 2.0451290858069058, 10.0, false, "d"},
+  {"fr1_rgbdslam_rpe_100mrad_all_ref", "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt", true, "angle_deg", true, false, false, -1, 1, true,
+   32178, 0.869412934463886, 0.7642569342296099, 0.6889854351752135, 0.4144758003732703, 0.009659445872201671, 3.0389541914884863, 0.1, true, "r"},
   {"fr2_orb_rpe_50cm_all_ref", "fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt", true, "trans_part", true, true, false, -1, 1, true,
-   1981, 0.009058099357348179, 0.008416627849658081, 0.008207821631050003, 0.0033480650543189073, 0.00024369258108985286, 0.021789638314770095, 0.5, true},
+   1981, 0.009058099357348179, 0.008416627849658081, 0.008207821631050003, 0.0033480650543189073, 0.00024369258108985286, 0.021789638314770095, 0.5, true, "m"},
 };
 // clang-format on
 
@@ -98,8 +103,8 @@ TEST_P(EvoAgreement, SameStatistics) {
   o.correct_scale = c.scale;
   o.align_origin = c.origin;
   o.n_to_align = c.n_to_align;
-  o.delta = c.delta_m > 0 ? c.delta_m : c.delta;
-  o.delta_unit = c.delta_m > 0 ? "m" : "f";
+  o.delta = c.delta_x > 0 ? c.delta_x : c.delta;
+  o.delta_unit = c.delta_x > 0 ? c.unit : "f";
   o.pairs_from_reference = c.from_ref;
   o.project_to_plane = c.plane;
   o.all_pairs = c.all_pairs;

@@ -60,7 +60,8 @@ REL = {
 
 CASES = [
     # name, reader, ref, est, metric, relation, align, scale, origin, n_to_align, delta, all_pairs
-    # (delta: an int is frames; a string "<x>m" is metres of path, "<x>mref" measured on the reference)
+    # (delta: an int is frames; a string "<x>m" is metres of path, "<x>d"/"<x>r" degrees/radians,
+    #  a trailing "ref" measures it on the reference)
     ("fr1_orb_kf_sim3", tum, "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-ORB_kf_mono.txt",
      "ape", "trans_part", True, True, False, -1, 1, False),
     ("fr1_orb_kf_sim3_rpe", tum, "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-ORB_kf_mono.txt",
@@ -105,6 +106,10 @@ CASES = [
      "ape", "trans_part", True, True, False, -1, 1, False, "xz"),
     ("kitti_orb_sim3_xz_rpe_deg", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
      "rpe", "angle_deg", True, True, False, -1, 1, False, "xz"),
+    ("kitti_orb_rpe_10deg", kitti_ortho, "KITTI_00_gt.txt", "KITTI_00_ORB.txt",
+     "rpe", "trans_part", True, True, False, -1, "10d", False),
+    ("fr1_rgbdslam_rpe_100mrad_all_ref", tum, "freiburg1_xyz-groundtruth.txt", "freiburg1_xyz-rgbdslam.txt",
+     "rpe", "angle_deg", True, False, False, -1, "0.1rref", True),
     ("fr2_orb_rpe_50cm_all_ref", tum, "fr2_desk_groundtruth.txt", "fr2_desk_ORB.txt",
      "rpe", "trans_part", True, True, False, -1, "0.5mref", True),
 ]
@@ -126,8 +131,9 @@ def main(folder):
             unit, from_ref = metrics.Unit.frames, False
             if isinstance(delta, str):
                 from_ref = delta.endswith("ref")
-                delta = float(delta.replace("ref", "").rstrip("m"))
-                unit = metrics.Unit.meters
+                d = delta.replace("ref", "")
+                unit = {"m": metrics.Unit.meters, "d": metrics.Unit.degrees, "r": metrics.Unit.radians}[d[-1]]
+                delta = float(d[:-1])
             res = rpe(ref, est, REL[rel], delta, unit, all_pairs=all_pairs, pairs_from_reference=from_ref,
                       align=align, correct_scale=scale, n_to_align=n, align_origin=origin,
                       project_to_plane=plane)

@@ -43,9 +43,9 @@ struct EvalOptions {
   int n_to_align = -1;         ///< use only the first n pairs for alignment; -1 all (evo --n_to_align)
   std::string pose_relation = "trans_part";  ///< for both APE and RPE (evo -r)
   double delta = 1;            ///< RPE: distance of the pairs (evo --delta)
-  std::string delta_unit = "f";  ///< "f" frames (delta an integer >= 1) or "m" metres of path (evo --delta_unit)
+  std::string delta_unit = "f";  ///< "f" frames (an integer >= 1), "m" metres of path, "d"/"r" degrees/radians of rotation (evo --delta_unit)
   bool all_pairs = false;      ///< RPE: every i, not only i = 0, delta, 2 delta, ... (evo --all_pairs)
-  double rel_delta_tol = 0.1;  ///< RPE, metres with all_pairs: accept |path - delta| <= tol * delta
+  double rel_delta_tol = 0.1;  ///< RPE, metres or angles with all_pairs: accept |x - delta| <= tol * delta
   bool pairs_from_reference = false;  ///< RPE, metres: measure the path on the reference (evo --pairs_from_reference)
   std::string project_to_plane;  ///< "", "xy", "xz" or "yz": flatten both after alignment (evo --project_to_plane)
 
@@ -123,6 +123,10 @@ IndexPairs rpePairsByFrames(size_t n, int delta, bool all_pairs);
 /// accumulated path first reaches delta_m (then restarts); with all_pairs, for every i the j whose
 /// path from i is nearest to delta_m, if within tol_m.
 IndexPairs rpePairsByPath(const Trajectory& traj, double delta_m, double tol_m, bool all_pairs);
+/// evo's filter_pairs_by_angle over traj's rotations (delta_rad in radians, at most pi): consecutive
+/// pairs where the rotation angle accumulated pose to pose reaches delta_rad; with all_pairs, every
+/// (i, j > i) whose direct relative rotation angle is within tol_rad of delta_rad.
+IndexPairs rpePairsByAngle(const Trajectory& traj, double delta_rad, double tol_rad, bool all_pairs);
 /// RPE over given pairs; `what` describes them in the title ("for delta = 1 (frames) ...").
 /// Throws InputError when there are no pairs.
 MetricResult computeRpe(const Trajectory& ref, const Trajectory& est, PoseRelation relation,
