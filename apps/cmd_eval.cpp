@@ -102,7 +102,7 @@ int runEval(const EvalCliArgs& a) {
                    "first pose of equal stamps; --strict-stamps refuses them)\n",
                    path->c_str(), repeated);
   }
-  EvalResult r = evaluate(ref, est, options);
+  EvalResult r = evaluate(ref, est, options, a.metric != "ape");
 
   std::string out = fmt::format("reference: {} ({} poses)\nestimate:  {} ({} poses)\nassociated pairs: {}\n",
                                 a.ref_path, ref.size(), a.est_path, est.size(), r.association.size());

@@ -424,7 +424,7 @@ IndexPairs rpePairs(const Trajectory& ref, const Trajectory& est, const EvalOpti
   return rpePairsByFrames(est.size(), static_cast<int>(o.delta), o.all_pairs);
 }
 
-EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOptions& options) {
+EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOptions& options, bool with_rpe) {
   options.check();
   const PoseRelation rel = parsePoseRelation(options.pose_relation);
   EvalResult r;
@@ -443,6 +443,8 @@ EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOpti
                                                                : "\n(projected to " + options.project_to_plane + " plane)");
   r.ape = computeApe(r.ref_matched, r.est_aligned, rel);
   r.ape.title += suffix;
+  r.rpe.name = "RPE";
+  if (!with_rpe) return r;
   const IndexPairs pairs = rpePairs(r.ref_matched, r.est_aligned, options);
   const char* unit_name = options.delta_unit == "m"   ? "m"
                           : options.delta_unit == "d" ? "deg"

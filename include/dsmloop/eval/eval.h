@@ -142,7 +142,8 @@ struct EvalResult {
   MetricResult ape, rpe;
 };
 
-/// The whole evaluation: associate, align, APE and RPE. Calls options.check().
-EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOptions& options);
+/// The whole evaluation: associate, align, APE and (unless with_rpe is false) RPE. Calls
+/// options.check(). RPE without any pair leaves r.rpe empty (stats.count == 0) with a title saying so.
+EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOptions& options, bool with_rpe = true);
 
 }  // namespace dsmloop
