@@ -2,6 +2,7 @@
 // reference, computed as evo_ape / evo_rpe do (same association, alignment, statistics).
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -22,6 +23,7 @@ struct EvalCliArgs {
   std::string metric = "both";
   std::string config;
   std::string json_out, aligned_out, errors_out;
+  std::string plot_out, plot_plane = "xy";
   bool strict_stamps = false;
   EvalOptions options;
 };
@@ -73,6 +75,51 @@ std::string errorsCsv(const MetricResult& ape, const MetricResult& rpe) {
   return s;
 }
 
+/// An SVG of the reference (grey) and the aligned estimate (coloured by APE, blue = 0 to red = max)
+/// seen in a coordinate plane, with the scale and the error range written on it.
+std::string plotSvg(const EvalResult& r, const std::string& plane) {
+  int ax = 0, ay = 1;
+  if (plane == "xz") ay = 2;
+  else if (plane == "yz") ax = 1, ay = 2;
+  else if (plane != "xy") throw InputError("--plot-plane '" + plane + "': expected xy, xz or yz");
+  double min_x = 1e300, max_x = -1e300, min_y = 1e300, max_y = -1e300;
+  for (const Trajectory* t : {&r.ref_matched, &r.est_aligned})
+    for (const SE3& T : t->T_world_cam) {
+      const Vec3& p = T.translation();
+      min_x = std::min(min_x, p[ax]), max_x = std::max(max_x, p[ax]);
+      min_y = std::min(min_y, p[ay]), max_y = std::max(max_y, p[ay]);
+    }
+  const double W = 800, H = 800, margin = 40;
+  const double span = std::max({max_x - min_x, max_y - min_y, 1e-9});
+  const double k = (W - 2 * margin) / span;
+  const auto X = [&](const Vec3& p) { return margin + (p[ax] - min_x) * k; };
+  const auto Y = [&](const Vec3& p) { return H - margin - (p[ay] - min_y) * k; };  // up is +axis
+  std::string svg = fmt::format(
+      "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{0}\" height=\"{1}\" viewBox=\"0 0 {0} {1}\">\n"
+      "<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n",
+      W, H);
+  svg += "<polyline id=\"reference\" fill=\"none\" stroke=\"#888\" stroke-width=\"2\" points=\"";
+  for (const SE3& T : r.ref_matched.T_world_cam)
+    svg += fmt::format("{:.2f},{:.2f} ", X(T.translation()), Y(T.translation()));
+  svg += "\"/>\n<g id=\"estimate\" stroke-width=\"2\">\n";
+  const double emax = r.ape.stats.count ? std::max(r.ape.stats.max, 1e-300) : 1.0;
+  for (size_t i = 1; i < r.est_aligned.size(); ++i) {
+    const Vec3& a = r.est_aligned.T_world_cam[i - 1].translation();
+    const Vec3& b = r.est_aligned.T_world_cam[i].translation();
+    const double u = i < r.ape.errors.size() ? std::clamp(r.ape.errors[i] / emax, 0.0, 1.0) : 0.0;
+    svg += fmt::format("<line x1=\"{:.2f}\" y1=\"{:.2f}\" x2=\"{:.2f}\" y2=\"{:.2f}\" stroke=\"rgb({},{},{})\"/>\n",
+                       X(a), Y(a), X(b), Y(b), static_cast<int>(255 * u), 0, static_cast<int>(255 * (1 - u)));
+  }
+  svg += "</g>\n";
+  const char* names = "xyz";
+  svg += fmt::format(
+      "<text x=\"{}\" y=\"20\" font-family=\"sans-serif\" font-size=\"14\">{} plane, {} m across; grey: "
+      "reference; estimate coloured by APE ({}), blue 0 to red {:.4g}</text>\n",
+      margin, std::string{names[ax], names[ay]}, fmt::format("{:.4g}", span), r.ape.unit, r.ape.stats.max);
+  svg += "</svg>\n";
+  return svg;
+}
+
 int runEval(const EvalCliArgs& a) {
   EvalOptions options = a.options;
   if (!a.config.empty()) {
@@ -88,6 +135,8 @@ int runEval(const EvalCliArgs& a) {
   options.check();
   if (a.metric != "ape" && a.metric != "rpe" && a.metric != "both")
     throw InputError("--metric '" + a.metric + "': expected ape, rpe or both");
+  if (a.plot_plane != "xy" && a.plot_plane != "xz" && a.plot_plane != "yz")
+    throw InputError("--plot-plane '" + a.plot_plane + "': expected xy, xz or yz");
 
   TrajectoryReadOptions read_options;
   read_options.allow_duplicate_timestamps = !a.strict_stamps;
@@ -137,6 +186,7 @@ int runEval(const EvalCliArgs& a) {
   }
   if (!a.aligned_out.empty()) writeTrajectory(a.aligned_out, r.est_aligned, TrajectoryFormat::Tum);
   if (!a.errors_out.empty()) writeText(a.errors_out, errorsCsv(r.ape, r.rpe));
+  if (!a.plot_out.empty()) writeText(a.plot_out, plotSvg(r, a.plot_plane));
   return kExitOk;
 }
 
@@ -180,6 +230,8 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
   cmd->add_option("--json", args->json_out, "write the results as JSON");
   cmd->add_option("--save-aligned", args->aligned_out, "write the associated, aligned estimate (TUM)");
   cmd->add_option("--save-errors", args->errors_out, "write the per-pose errors (CSV)");
+  cmd->add_option("--plot", args->plot_out, "write an SVG of both trajectories, the estimate coloured by APE");
+  cmd->add_option("--plot-plane", args->plot_plane, "xy|xz|yz: the plane of the plot")->capture_default_str();
   cmd->callback([args, &exit_code]() { exit_code = runEval(*args); });
 });
 

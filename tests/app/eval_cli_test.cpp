@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <nlohmann/json.hpp>
 #include <string>
 #include <sys/wait.h>
@@ -101,6 +102,28 @@ TEST_F(EvalCli, JsonAndAlignedOutput) {
   ASSERT_EQ(u.code, 0) << u.out;
   std::ifstream g(json);
   EXPECT_GT(nlohmann::json::parse(g)["ape"]["rmse"].get<double>(), 1.0);
+}
+
+TEST_F(EvalCli, SvgPlotIsWrittenAndDeterministic) {
+  std::string ref, est;
+  for (int i = 0; i < 15; ++i) {
+    ref += fmt(i, std::cos(0.3 * i), std::sin(0.3 * i), 0.1 * i);
+    est += fmt(i, std::cos(0.3 * i) + 0.01 * i, std::sin(0.3 * i), 0.1 * i);
+  }
+  const std::string rp = write("ref.txt", ref), ep = write("est.txt", est);
+  const std::string a = (dir_ / "a.svg").string(), b = (dir_ / "b.svg").string();
+  ASSERT_EQ(run("eval " + rp + " " + ep + " -a --plot " + a).code, 0);
+  ASSERT_EQ(run("eval " + rp + " " + ep + " -a --plot " + b).code, 0);
+  std::ifstream fa(a), fb(b);
+  const std::string sa((std::istreambuf_iterator<char>(fa)), {}), sb((std::istreambuf_iterator<char>(fb)), {});
+  EXPECT_EQ(sa, sb);
+  EXPECT_EQ(sa.rfind("<svg", 0), 0u);
+  EXPECT_NE(sa.find("id=\"reference\""), std::string::npos);
+  size_t lines = 0;
+  for (size_t p = sa.find("<line"); p != std::string::npos; p = sa.find("<line", p + 1)) ++lines;
+  EXPECT_EQ(lines, 14u);  // one segment between consecutive estimate poses
+  EXPECT_NE(sa.find("</svg>"), std::string::npos);
+  EXPECT_EQ(run("eval " + rp + " " + ep + " --plot " + a + " --plot-plane ab").code, 2);
 }
 
 TEST_F(EvalCli, ConfigFileOverridesFlags) {
