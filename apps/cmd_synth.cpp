@@ -70,6 +70,8 @@ int runSynth(const SynthCliArgs& a) {
   if (a.pinhole) o.camera.distortion.clear();
   if (a.cmd->count("--scene")) o.scene.name = a.scene;
   if (a.cmd->count("--trajectory")) o.trajectory.name = a.trajectory;
+  else if (o.trajectory.name == "circle" && (o.scene.name == "corridor" || o.scene.name == "aliasing"))
+    o.trajectory.name = "corridor_laps";  // the default trajectory of the ring scenes
   if (a.cmd->count("--frames")) o.frames = a.frames;
   if (a.cmd->count("--seed")) o.seed = a.seed;
   if (a.depth) o.write_depth = true;

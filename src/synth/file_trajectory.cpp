@@ -54,13 +54,24 @@ std::unique_ptr<SynthTrajectory> loadTrajectoryFile(const TrajectoryOptions& o, 
   if (traj.by_index) throw InputError(o.name, "KITTI trajectories have no timestamps; use TUM or EuRoC CSV");
   std::vector<double> t;
   std::vector<SE3> poses;
-  const SE3 T_body_cam = o.file_frame == "euroc_body" ? eurocCam0InBody() : SE3();
+  std::string frame = o.file_frame;
+  if (frame == "auto") {
+    // The reading whose image 'down' (camera y) points most along the world's -z (z is up).
+    double down_cam = 0, down_body = 0;
+    const SE3 T_bc = eurocCam0InBody();
+    for (size_t i = 0; i < traj.size(); ++i) {
+      down_cam -= traj.T_world_cam[i].rotation().col(1).z();
+      down_body -= (traj.T_world_cam[i] * T_bc).rotation().col(1).z();
+    }
+    frame = down_body > down_cam ? "euroc_body" : "camera";
+  }
+  const SE3 T_body_cam = frame == "euroc_body" ? eurocCam0InBody() : SE3();
   for (size_t i = 0; i < traj.size(); ++i) {
     t.push_back(nsToSec(traj.t_ns[i] - traj.t_ns[0]));
     poses.push_back(traj.T_world_cam[i] * T_body_cam);
   }
   std::ostringstream desc;
-  desc << "file " << o.name << " (" << traj.size() << " poses, " << t.back() << " s)";
+  desc << "file " << o.name << " (" << traj.size() << " poses, " << t.back() << " s, as " << frame << " poses)";
   if (o.fit) {
     Vec3 lo = poses[0].translation(), hi = lo;
     for (const SE3& p : poses) {

@@ -11,8 +11,8 @@ void TrajectoryOptions::check() const {
   requireOption(!name.empty(), "trajectory.name", "must not be empty");
   requireOption(std::isfinite(speed) && speed > 0.05 && speed <= 10, "trajectory.speed", "must be in (0.05, 10]");
   requireOption(std::isfinite(start_s) && start_s >= 0, "trajectory.start_s", "must be >= 0");
-  requireOption(file_frame == "camera" || file_frame == "euroc_body", "trajectory.file_frame",
-                "must be camera or euroc_body");
+  requireOption(file_frame == "auto" || file_frame == "camera" || file_frame == "euroc_body",
+                "trajectory.file_frame", "must be auto, camera or euroc_body");
 }
 
 std::vector<std::string> trajectoryNames() { return {"circle", "figure8", "excursion", "corridor_laps"}; }

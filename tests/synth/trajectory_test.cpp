@@ -120,9 +120,14 @@ TEST(SynthTrajectory, FileIsResampledAndFittedIntoTheRoom) {
   const Scene room = buildScene(so, 1);
   TrajectoryOptions to;
   to.name = file;
+  to.file_frame = "camera";
   const auto traj = loadTrajectoryFile(to, room);
   to.file_frame = "euroc_body";
   const auto traj_cam0 = loadTrajectoryFile(to, room);
+  to.file_frame = "auto";  // EuRoC body poses are recognised: camera 'down' is the world's -z
+  const auto traj_auto = loadTrajectoryFile(to, room);
+  EXPECT_NE(traj_auto->describe().find("as euroc_body"), std::string::npos) << traj_auto->describe();
+  EXPECT_LT(traj_cam0->poseAt(30.0).rotation().col(1).z(), -0.5);
   const Trajectory raw = readTrajectory(file);
   EXPECT_NEAR(traj->duration(), nsToSec(raw.t_ns.back() - raw.t_ns.front()), 1e-9);
   // Inside the free region at all times.

@@ -17,8 +17,9 @@ struct TrajectoryOptions {
   double speed = 1.0;    ///< built-ins: scale on the nominal speed (time runs `speed` times faster)
   double start_s = 0.0;  ///< start this many seconds into the trajectory
   /// Files: what the poses are. "camera": camera-to-world; "euroc_body": EuRoC IMU body poses,
-  /// turned into cam0 poses with EuRoC's cam0 T_BS.
-  std::string file_frame = "camera";
+  /// turned into cam0 poses with EuRoC's cam0 T_BS; "auto": whichever of the two makes the
+  /// image's 'down' (camera y) point most along the world's -z (the world is z-up).
+  std::string file_frame = "auto";
   /// Files: translate the positions so their bounding box is centred in the scene's free region,
   /// and shrink them (uniformly, never enlarge) when they do not fit. Rotations are kept.
   bool fit = true;
