@@ -1,15 +1,20 @@
-// dsmloop eval REF EST: absolute and relative pose error of an estimated trajectory against a
-// reference, computed as evo_ape / evo_rpe do (same association, alignment, statistics).
+// dsmloop eval --gt FILE_OR_DATASET --est FILE (or evo-style: dsmloop eval REF EST -as): absolute
+// and relative pose error of an estimated trajectory against a reference, computed as evo_ape /
+// evo_rpe do (same association, alignment, statistics).
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
 
 #include "commands.h"
 #include "dsmloop/eval/eval.h"
+#include "dsmloop/eval/plot.h"
+#include "dsmloop/io/dataset.h"
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/util/error.h"
 #include "dsmloop/util/options_io.h"
@@ -18,12 +23,21 @@ namespace dsmloop::app {
 namespace {
 
 struct EvalCliArgs {
-  std::string ref_path, est_path;
+  std::string ref_pos, est_pos;  ///< evo-style positionals
+  std::string gt, est;           ///< the issue's form: --gt FILE_OR_DATASET --est FILE
+  std::string ref_path, est_path;  ///< resolved from the two above
   std::string ref_format = "auto", est_format = "auto";
   std::string metric = "both";
   std::string config;
+  std::string align_mode;  ///< --align sim3|se3|none ("" : not given)
+  bool flag_a = false;     ///< evo's -a
+  std::string rpe_unit;    ///< --rpe-unit frames|m ("" : not given)
+  int camera = 0;          ///< --camera for a dataset folder as --gt
   std::string json_out, aligned_out, errors_out;
-  std::string plot_out, plot_plane = "xy";
+  bool json_stdout = false;  ///< --json without a value: the JSON object alone on stdout
+  bool delta_unit_given = false;
+  std::string json_file;  ///< --json-file FILE
+  std::string plot_out, plot_plane = "auto";
   bool strict_stamps = false;
   EvalOptions options;
 };
@@ -33,6 +47,7 @@ nlohmann::json statsJson(const MetricResult& m) {
   j["title"] = m.title;
   j["unit"] = m.unit;
   j["count"] = m.stats.count;
+  j["n"] = m.stats.count;
   if (m.stats.count) {
     j["rmse"] = m.stats.rmse;
     j["mean"] = m.stats.mean;
@@ -42,6 +57,24 @@ nlohmann::json statsJson(const MetricResult& m) {
     j["max"] = m.stats.max;
     j["sse"] = m.stats.sse;
   }
+  return j;
+}
+
+/// The statistics object: rmse, mean, median, std, min, max, sse, n, scale (null when empty).
+nlohmann::json summaryJson(const MetricResult& m, double scale) {
+  nlohmann::json j;
+  const bool any = m.stats.count > 0;
+  const auto v = [&](double x) { return any ? nlohmann::json(x) : nlohmann::json(nullptr); };
+  j["rmse"] = v(m.stats.rmse);
+  j["mean"] = v(m.stats.mean);
+  j["median"] = v(m.stats.median);
+  j["std"] = v(m.stats.std);
+  j["min"] = v(m.stats.min);
+  j["max"] = v(m.stats.max);
+  j["sse"] = v(m.stats.sse);
+  j["n"] = m.stats.count;
+  j["scale"] = scale;
+  j["unit"] = m.unit;
   return j;
 }
 
@@ -77,11 +110,8 @@ std::string errorsCsv(const MetricResult& ape, const MetricResult& rpe) {
 
 /// An SVG of the reference (grey) and the aligned estimate (coloured by APE, blue = 0 to red = max)
 /// seen in a coordinate plane, with the scale and the error range written on it.
-std::string plotSvg(const EvalResult& r, const std::string& plane) {
-  int ax = 0, ay = 1;
-  if (plane == "xz") ay = 2;
-  else if (plane == "yz") ax = 1, ay = 2;
-  else if (plane != "xy") throw InputError("--plot-plane '" + plane + "': expected xy, xz or yz");
+std::string plotSvg(const EvalResult& r, const PlotData& d) {
+  const int ax = d.ax, ay = d.ay;
   double min_x = 1e300, max_x = -1e300, min_y = 1e300, max_y = -1e300;
   for (const Trajectory* t : {&r.ref_matched, &r.est_aligned})
     for (const SE3& T : t->T_world_cam) {
@@ -120,7 +150,63 @@ std::string plotSvg(const EvalResult& r, const std::string& plane) {
   return svg;
 }
 
-int runEval(const EvalCliArgs& a) {
+std::string lowerExtension(const std::string& path) {
+  std::string e = std::filesystem::path(path).extension().string();
+  for (char& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return e;
+}
+
+/// Resolves the reference/estimate paths and the options into the evo-style ones.
+void resolveArgs(EvalCliArgs& a) {
+  // --gt/--est or the positionals; "--gt G E" puts E in the first positional slot
+  std::vector<std::string> pos;
+  for (const std::string* p : {&a.ref_pos, &a.est_pos})
+    if (!p->empty()) pos.push_back(*p);
+  a.ref_path = a.gt, a.est_path = a.est;
+  for (std::string* slot : {&a.ref_path, &a.est_path})
+    if (slot->empty() && !pos.empty()) *slot = pos.front(), pos.erase(pos.begin());
+  if (!pos.empty())
+    throw InputError("eval: too many trajectories: give the reference as --gt (or first) and the estimate as --est (or second)");
+  if (a.ref_path.empty()) throw InputError("eval: no reference given (--gt FILE_OR_DATASET or the first argument)");
+  if (a.est_path.empty()) throw InputError("eval: no estimate given (--est FILE or the second argument)");
+
+  // alignment: --align MODE, or evo's -a/-s; the form (--gt/--est) defaults to sim3
+  const bool named_form = !a.gt.empty() || !a.est.empty();
+  if (!a.align_mode.empty()) {
+    if (a.flag_a || a.options.correct_scale)
+      throw InputError("--align '" + a.align_mode + "' and -a/-s both given: use one of them");
+    if (a.align_mode == "sim3") a.options.align = a.options.correct_scale = true;
+    else if (a.align_mode == "se3") a.options.align = true, a.options.correct_scale = false;
+    else if (a.align_mode == "none") a.options.align = a.options.correct_scale = false;
+    else throw InputError("--align '" + a.align_mode + "': expected sim3, se3 or none");
+  } else if (a.flag_a) {
+    a.options.align = true;
+  } else if (named_form && !a.options.correct_scale && !a.options.align_origin) {
+    a.options.align = a.options.correct_scale = true;  // sim3: a monocular estimate has no scale
+  }
+
+  if (!a.rpe_unit.empty()) {
+    std::string u;
+    if (a.rpe_unit == "frames" || a.rpe_unit == "f") u = "f";
+    else if (a.rpe_unit == "m") u = "m";
+    else if (a.rpe_unit == "d" || a.rpe_unit == "deg") u = "d";
+    else if (a.rpe_unit == "r" || a.rpe_unit == "rad") u = "r";
+    else throw InputError("--rpe-unit '" + a.rpe_unit + "': expected frames or m");
+    if (a.delta_unit_given && u != a.options.delta_unit)
+      throw InputError("--rpe-unit '" + a.rpe_unit + "' contradicts --delta-unit '" + a.options.delta_unit + "'");
+    a.options.delta_unit = u;
+  }
+  if (a.camera != 0 && a.camera != 1) throw InputError(fmt::format("--camera {}: expected 0 or 1", a.camera));
+  if (!a.plot_out.empty()) {
+    const std::string e = lowerExtension(a.plot_out);
+    if (e != ".svg" && e != ".png" && e != ".jpg" && e != ".jpeg" && e != ".bmp")
+      throw InputError(a.plot_out, "--plot: expected a .png or .svg file name");
+  }
+  (void)plotAxes(a.plot_plane, {}, {});  // throws for a bad plane name
+}
+
+int runEval(EvalCliArgs a) {
+  resolveArgs(a);
   EvalOptions options = a.options;
   if (!a.config.empty()) {
     // The file holds an `eval:` mapping or the options themselves; its values override the flags.
@@ -135,12 +221,16 @@ int runEval(const EvalCliArgs& a) {
   options.check();
   if (a.metric != "ape" && a.metric != "rpe" && a.metric != "both")
     throw InputError("--metric '" + a.metric + "': expected ape, rpe or both");
-  if (a.plot_plane != "xy" && a.plot_plane != "xz" && a.plot_plane != "yz")
-    throw InputError("--plot-plane '" + a.plot_plane + "': expected xy, xz or yz");
 
   TrajectoryReadOptions read_options;
   read_options.allow_duplicate_timestamps = !a.strict_stamps;
-  const Trajectory ref = readTrajectory(a.ref_path, parseTrajectoryFormat(a.ref_format), read_options);
+  const Trajectory ref = [&] {
+    if (!std::filesystem::is_directory(a.ref_path))
+      return readTrajectory(a.ref_path, parseTrajectoryFormat(a.ref_format), read_options);
+    if (a.ref_format != "auto")
+      throw InputError(a.ref_path, "--gt-format '" + a.ref_format + "' applies to trajectory files, not to a dataset folder");
+    return readDatasetGroundTruth(a.ref_path, a.camera);
+  }();
   const Trajectory est = readTrajectory(a.est_path, parseTrajectoryFormat(a.est_format), read_options);
   for (const auto& [path, traj] : {std::pair{&a.ref_path, &ref}, std::pair{&a.est_path, &est}}) {
     size_t repeated = 0;
@@ -166,7 +256,9 @@ int runEval(const EvalCliArgs& a) {
   }
   if (a.metric != "rpe") out += "\n" + statsText(r.ape);
   if (a.metric != "ape") out += "\n" + statsText(r.rpe);
-  std::fputs(out.c_str(), stdout);
+  // with --json alone stdout carries only the JSON object: the report goes to stderr
+  std::fputs(out.c_str(), a.json_stdout ? stderr : stdout);
+  std::fflush(a.json_stdout ? stderr : stdout);
 
   if (!a.json_out.empty()) {
     nlohmann::json j;
@@ -186,7 +278,22 @@ int runEval(const EvalCliArgs& a) {
   }
   if (!a.aligned_out.empty()) writeTrajectory(a.aligned_out, r.est_aligned, TrajectoryFormat::Tum);
   if (!a.errors_out.empty()) writeText(a.errors_out, errorsCsv(r.ape, r.rpe));
-  if (!a.plot_out.empty()) writeText(a.plot_out, plotSvg(r, a.plot_plane));
+  if (!a.plot_out.empty()) {
+    const PlotData d = preparePlot(r, a.plot_plane);
+    if (lowerExtension(a.plot_out) == ".svg") writeText(a.plot_out, plotSvg(r, d));
+    else writePlotPng(a.plot_out, d);
+  }
+  if (a.json_stdout) {
+    nlohmann::json j = nlohmann::json::object();
+    if (a.metric != "rpe") j["ape"] = summaryJson(r.ape, S.scale());
+    if (a.metric != "ape") {
+      j["rpe"] = summaryJson(r.rpe, S.scale());
+      j["rpe"]["delta"] = options.delta;
+      j["rpe"]["delta_unit"] = options.delta_unit == "f" ? "frames" : options.delta_unit;
+    }
+    std::fputs((j.dump() + "\n").c_str(), stdout);
+    std::fflush(stdout);
+  }
   return kExitOk;
 }
 
@@ -195,13 +302,22 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
   CLI::App* cmd = root.add_subcommand(
       "eval",
       "Absolute (APE) and relative (RPE) pose error of an estimated trajectory against a reference, "
-      "computed as evo_ape/evo_rpe do. Formats: TUM, EuRoC CSV, KITTI (auto-detected).");
-  cmd->add_option("reference", args->ref_path, "reference (ground truth) trajectory file")->required();
-  cmd->add_option("estimate", args->est_path, "estimated trajectory file")->required();
-  cmd->add_option("--ref-format", args->ref_format, "tum|euroc|kitti|auto")->capture_default_str();
+      "computed as evo_ape/evo_rpe do. Formats: TUM, EuRoC CSV, KITTI (auto-detected).\n"
+      "  dsmloop eval --gt FILE_OR_DATASET --est FILE [--align sim3|se3|none] [--json] [--plot F.png]\n"
+      "  dsmloop eval REF EST [-a] [-s] [--json FILE]   (evo style: no alignment unless -a/-s)");
+  cmd->add_option("reference", args->ref_pos, "reference (ground truth) trajectory file (or use --gt)");
+  cmd->add_option("estimate", args->est_pos, "estimated trajectory file (or use --est)");
+  cmd->add_option("--gt", args->gt, "reference: a trajectory file or a dataset folder (its ground truth)");
+  cmd->add_option("--est", args->est, "estimated trajectory file");
+  cmd->add_option("--gt-format,--ref-format", args->ref_format, "tum|euroc|kitti|auto")->capture_default_str();
   cmd->add_option("--est-format", args->est_format, "tum|euroc|kitti|auto")->capture_default_str();
+  cmd->add_option("--camera", args->camera, "with a dataset folder as --gt: the camera that was run (0|1)")
+      ->capture_default_str();
   cmd->add_option("--metric", args->metric, "ape|rpe|both")->capture_default_str();
-  cmd->add_flag("-a,--align", args->options.align, "Umeyama SE(3) alignment (with -s: Sim(3))");
+  cmd->add_option("--align", args->align_mode,
+                  "sim3|se3|none: Umeyama alignment of the estimate (default with --gt/--est: sim3; "
+                  "with positional files: none unless -a/-s)");
+  cmd->add_flag("-a", args->flag_a, "evo's -a: Umeyama SE(3) alignment (with -s: Sim(3))");
   cmd->add_flag("-s,--correct-scale", args->options.correct_scale, "correct the scale (alone: scale only)");
   cmd->add_flag("--align-origin", args->options.align_origin, "align the first poses");
   cmd->add_option("--n-to-align", args->options.n_to_align, "use the first N pairs for alignment (-1: all)")
@@ -209,11 +325,12 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
   cmd->add_option("-r,--pose-relation", args->options.pose_relation,
                   "trans_part|angle_deg|angle_rad|rot_part|full")
       ->capture_default_str();
-  cmd->add_option("--t-max-diff", args->options.max_diff_s, "max. timestamp difference for association [s]")
+  cmd->add_option("--max-dt,--t-max-diff", args->options.max_diff_s, "max. timestamp difference for association [s]")
       ->capture_default_str();
   cmd->add_option("--t-offset", args->options.offset_s, "offset added to the estimate's timestamps [s]")
       ->capture_default_str();
-  cmd->add_option("--delta", args->options.delta, "RPE pair distance (in --delta-unit)")->capture_default_str();
+  cmd->add_option("--rpe-delta,--delta", args->options.delta, "RPE pair distance (in --rpe-unit)")->capture_default_str();
+  cmd->add_option("--rpe-unit", args->rpe_unit, "frames|m: RPE pair distance in frames or metres of travelled path");
   cmd->add_option("--delta-unit", args->options.delta_unit, "f (frames), m (metres of travelled path), d/r (degrees/radians of rotation)")
       ->capture_default_str();
   cmd->add_option("--rel-delta-tol", args->options.rel_delta_tol,
@@ -227,12 +344,30 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
   cmd->add_flag("--strict-stamps", args->strict_stamps,
                 "refuse files with repeated timestamps (by default they are accepted with a warning, as evo does)");
   cmd->add_option("--config", args->config, "YAML file with eval options (its values override the flags)");
-  cmd->add_option("--json", args->json_out, "write the results as JSON");
+  CLI::Option* json = cmd->add_option("--json", args->json_out,
+                                      "without a value: print only the JSON object {ape, rpe} on stdout (the "
+                                      "report goes to stderr); with FILE: write the full results there")
+                          ->expected(0, 1);
+  cmd->add_option("--json-file", args->json_file, "write the full results as JSON to FILE");
   cmd->add_option("--save-aligned", args->aligned_out, "write the associated, aligned estimate (TUM)");
   cmd->add_option("--save-errors", args->errors_out, "write the per-pose errors (CSV)");
-  cmd->add_option("--plot", args->plot_out, "write an SVG of both trajectories, the estimate coloured by APE");
-  cmd->add_option("--plot-plane", args->plot_plane, "xy|xz|yz: the plane of the plot")->capture_default_str();
-  cmd->callback([args, &exit_code]() { exit_code = runEval(*args); });
+  cmd->add_option("--plot", args->plot_out,
+                  "FILE.png: top view, x/y/z and APE over time; FILE.svg: top view coloured by APE");
+  cmd->add_option("--plot-plane", args->plot_plane, "auto|xy|xz|yz: the top view's plane (auto: the two axes of largest extent)")
+      ->capture_default_str();
+  CLI::Option* delta_unit = cmd->get_option("--delta-unit");
+  cmd->callback([args, json, delta_unit, &exit_code]() {
+    EvalCliArgs a = *args;
+    // `--json` without a value leaves json_out empty; `--json FILE` is the older form of --json-file
+    a.json_stdout = json->count() > 0 && a.json_out.empty();
+    if (!a.json_file.empty()) {
+      if (!a.json_out.empty() && a.json_out != a.json_file)
+        throw InputError("--json " + a.json_out + " and --json-file " + a.json_file + ": give one file");
+      a.json_out = a.json_file;
+    }
+    a.delta_unit_given = delta_unit->count() > 0;
+    exit_code = runEval(a);
+  });
 });
 
 }  // namespace
