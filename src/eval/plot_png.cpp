@@ -214,7 +214,7 @@ void writePlotPng(const std::string& path, const PlotData& d) {
         if (yr > a.box.y && yr < a.box.y + a.box.height) {
           for (int x = a.box.x; x < a.box.x + a.box.width; x += 12)
             cv::line(img, {x, yr}, {std::min(x + 6, a.box.x + a.box.width), yr}, kErr, 1);
-          text(img, "rmse", {a.box.x + a.box.width - 40, yr - 4}, 0.4, kErr);
+          text(img, fmt::format("dashed: rmse {:.4g}", st.rmse), {a.box.x + 8, a.box.y + 16}, 0.4, kErr);
         }
       }
     }

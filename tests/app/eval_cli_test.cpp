@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -34,6 +35,22 @@ RunResult run(const std::string& args) {
   return r;
 }
 
+/// stdout alone (stderr to a file, returned in err).
+RunResult runStdout(const std::string& args, const std::string& err_file, std::string* err) {
+  const std::string cmd = std::string(DSMLOOP_BINARY) + " " + args + " 2>" + err_file;
+  RunResult r;
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return r;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  std::ifstream f(err_file);
+  err->assign((std::istreambuf_iterator<char>(f)), {});
+  return r;
+}
+
 std::string fmt(int i, double x, double y, double z) {
   char buf[200];
   std::snprintf(buf, sizeof buf, "%d.0 %.17g %.17g %.17g 0 0 0 1\n", i, x, y, z);
@@ -56,8 +73,202 @@ class EvalCli : public ::testing::Test {
     std::ofstream(p) << text;
     return p;
   }
+  /// Runs and parses stdout, which must be exactly one JSON object.
+  nlohmann::json runJson(const std::string& args) {
+    std::string err;
+    const RunResult r = runStdout(args, (dir_ / "stderr.txt").string(), &err);
+    EXPECT_EQ(r.code, 0) << args << "\n" << r.out << err;
+    try {
+      return nlohmann::json::parse(r.out);
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << args << ": stdout is not one JSON object (" << e.what() << "):\n" << r.out;
+      return {};
+    }
+  }
+  nlohmann::json readJson(const std::string& path) {
+    std::ifstream f(path);
+    return nlohmann::json::parse(f);
+  }
+  /// ref: a curve; est: the same shrunk by 2, shifted, with a deterministic wobble.
+  void writeScaledPair(std::string* rp, std::string* ep, int n = 40) {
+    std::string ref, est;
+    for (int i = 0; i < n; ++i) {
+      const double x = 0.1 * i, y = 0.02 * i * i, z = std::sin(0.3 * i);
+      const double w = 0.01 * std::sin(1.7 * i);
+      ref += fmt(i, x, y, z);
+      est += fmt(i, 0.5 * x + 1 + w, 0.5 * y - 2, 0.5 * z + 3 - w);
+    }
+    *rp = write("ref.txt", ref), *ep = write("est.txt", est);
+  }
   fs::path dir_;
 };
+
+const char* const kStatKeys[] = {"rmse", "mean", "median", "std", "min", "max", "sse", "n", "scale"};
+
+TEST_F(EvalCli, IssueFormJsonOnStdoutMatchesEvoStyle) {
+  std::string rp, ep;
+  writeScaledPair(&rp, &ep);
+  // the issue's form: --gt/--est, default alignment sim3, --json alone prints only the object
+  const nlohmann::json j = runJson("eval --gt " + rp + " --est " + ep + " --json");
+  ASSERT_TRUE(j.is_object()) << j;
+  for (const char* m : {"ape", "rpe"})
+    for (const char* k : kStatKeys) EXPECT_TRUE(j[m].contains(k)) << m << "." << k << " missing: " << j;
+  // the evo-style form with the file output (old --json FILE and the new --json-file FILE)
+  const std::string f1 = (dir_ / "a.json").string(), f2 = (dir_ / "b.json").string();
+  ASSERT_EQ(run("eval " + rp + " " + ep + " -a -s --json " + f1).code, 0);
+  ASSERT_EQ(run("eval " + rp + " " + ep + " -as --json-file " + f2).code, 0);
+  const nlohmann::json e1 = readJson(f1), e2 = readJson(f2);
+  for (const char* m : {"ape", "rpe"})
+    for (const char* k : {"rmse", "mean", "median", "std", "min", "max", "sse"}) {
+      EXPECT_DOUBLE_EQ(j[m][k].get<double>(), e1[m][k].get<double>()) << m << "." << k;
+      EXPECT_DOUBLE_EQ(j[m][k].get<double>(), e2[m][k].get<double>()) << m << "." << k;
+    }
+  EXPECT_EQ(j["ape"]["n"], 40);
+  EXPECT_EQ(j["rpe"]["n"], 39);
+  EXPECT_EQ(j["ape"]["n"], e1["ape"]["count"]);
+  EXPECT_DOUBLE_EQ(j["ape"]["scale"].get<double>(), e1["alignment"]["scale"].get<double>());
+  EXPECT_NEAR(j["ape"]["scale"].get<double>(), 2.0, 0.05);
+  // positionals and --gt/--est are interchangeable, and an explicit --align sim3 is the default
+  const nlohmann::json p = runJson("eval " + rp + " " + ep + " --align sim3 --json");
+  EXPECT_DOUBLE_EQ(p["ape"]["rmse"].get<double>(), j["ape"]["rmse"].get<double>());
+  // --max-dt is --t-max-diff: with 0.5 s still every pose pairs with its own stamp
+  const nlohmann::json d = runJson("eval --gt " + rp + " --est " + ep + " --max-dt 0.5 --json");
+  EXPECT_DOUBLE_EQ(d["ape"]["rmse"].get<double>(), j["ape"]["rmse"].get<double>());
+
+  const std::string sd = std::string(DSMLOOP_SHARED_DATA) + "/reference/evo/";
+  if (!fs::exists(sd + "freiburg1_xyz-groundtruth.txt")) GTEST_SKIP() << "shared data absent: " << sd;
+  // evo_ape tum ... -as: rmse 0.009754581898685104 over 32 poses; evo_rpe tum ... -as: 0.013834917845973996
+  const nlohmann::json f = runJson("eval --gt " + sd + "freiburg1_xyz-groundtruth.txt --est " + sd +
+                                   "freiburg1_xyz-ORB_kf_mono.txt --align sim3 --json");
+  EXPECT_EQ(f["ape"]["n"], 32);
+  EXPECT_NEAR(f["ape"]["rmse"].get<double>(), 0.009754581898685104, 1e-12);
+  EXPECT_NEAR(f["rpe"]["rmse"].get<double>(), 0.013834917845973996, 1e-12);
+}
+
+TEST_F(EvalCli, AlignSe3AndNone) {
+  std::string rp, ep;
+  writeScaledPair(&rp, &ep);
+  const std::string base = "eval --gt " + rp + " --est " + ep + " --json";
+  const nlohmann::json sim3 = runJson(base), se3 = runJson(base + " --align se3"),
+                       none = runJson(base + " --align none");
+  EXPECT_DOUBLE_EQ(se3["ape"]["scale"].get<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(none["ape"]["scale"].get<double>(), 1.0);
+  // sim3 removes the factor 2, se3 cannot, none leaves the offset of several metres too
+  EXPECT_LT(sim3["ape"]["rmse"].get<double>(), 0.05);
+  EXPECT_GT(se3["ape"]["rmse"].get<double>(), 0.3);
+  EXPECT_GT(none["ape"]["rmse"].get<double>(), 2.0);
+  // the same numbers as evo's -a and as no alignment
+  const std::string f1 = (dir_ / "a.json").string(), f2 = (dir_ / "n.json").string();
+  ASSERT_EQ(run("eval " + rp + " " + ep + " -a --json-file " + f1).code, 0);
+  ASSERT_EQ(run("eval " + rp + " " + ep + " --json-file " + f2).code, 0);
+  EXPECT_DOUBLE_EQ(se3["ape"]["rmse"].get<double>(), readJson(f1)["ape"]["rmse"].get<double>());
+  EXPECT_DOUBLE_EQ(se3["rpe"]["rmse"].get<double>(), readJson(f1)["rpe"]["rmse"].get<double>());
+  EXPECT_DOUBLE_EQ(none["ape"]["rmse"].get<double>(), readJson(f2)["ape"]["rmse"].get<double>());
+  // independently: without alignment the APE of pose 0 is |(1, -2, 3) + wobble(0) - 0| = sqrt(14)
+  EXPECT_NEAR(none["ape"]["min"].get<double>(), std::sqrt(14.0), 0.5);
+}
+
+TEST_F(EvalCli, RpeDeltaInFramesAndMetres) {
+  // positions 0.125 m apart along x (exact in binary): 0.5 m of path is 4 frames
+  std::string ref, est;
+  for (int i = 0; i <= 20; ++i) {
+    ref += fmt(i, 0.125 * i, 0, 0);
+    est += fmt(i, 0.125 * i, 0.01 * (i % 3), 0.25);
+  }
+  const std::string rp = write("ref.txt", ref), ep = write("est.txt", est);
+  const std::string base = "eval --gt " + rp + " --est " + ep + " --align none --json";
+  const nlohmann::json m = runJson(base + " --rpe-delta 0.5 --rpe-unit m");
+  const nlohmann::json f = runJson(base + " --rpe-delta 4 --rpe-unit frames");
+  const nlohmann::json f1 = runJson(base);  // default: 1 frame
+  // evo's filter_pairs_by_path on the estimate: the poses where the accumulated path reaches 0.5
+  // (then restarting from 0) are joined consecutively; the y wobble makes some steps longer than
+  // 0.125, so count them independently
+  int reached = 0;
+  {
+    double path = 0;
+    for (int i = 1; i <= 20; ++i) {
+      const double dy = 0.01 * (i % 3) - 0.01 * ((i - 1) % 3);
+      path += std::sqrt(0.125 * 0.125 + dy * dy);
+      if (path >= 0.5) ++reached, path = 0;
+    }
+  }
+  const int pairs = reached - 1;
+  EXPECT_EQ(m["rpe"]["n"], pairs) << m;
+  EXPECT_EQ(m["rpe"]["delta_unit"], "m");
+  EXPECT_EQ(f["rpe"]["n"], 5) << f;  // (0,4) (4,8) (8,12) (12,16) (16,20)
+  EXPECT_EQ(f["rpe"]["delta_unit"], "frames");
+  EXPECT_EQ(f1["rpe"]["n"], 20);
+  // same as evo's --delta 0.5 --delta-unit m
+  const std::string jf = (dir_ / "m.json").string();
+  ASSERT_EQ(run("eval " + rp + " " + ep + " --delta 0.5 --delta-unit m --json-file " + jf).code, 0);
+  const nlohmann::json e = readJson(jf);
+  EXPECT_EQ(m["rpe"]["n"], e["rpe"]["count"]);
+  EXPECT_DOUBLE_EQ(m["rpe"]["rmse"].get<double>(), e["rpe"]["rmse"].get<double>());
+  EXPECT_EQ(run(base + " --rpe-delta 1 --rpe-unit parsecs").code, 2);
+  EXPECT_EQ(run(base + " --rpe-unit m --delta-unit f").code, 2);
+}
+
+TEST_F(EvalCli, PngPlotIsWritten) {
+  std::string rp, ep;
+  writeScaledPair(&rp, &ep);
+  const std::string png = (dir_ / "x.png").string();
+  const RunResult r = run("eval --gt " + rp + " --est " + ep + " --plot " + png);
+  ASSERT_EQ(r.code, 0) << r.out;
+  std::ifstream f(png, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(f)), {});
+  ASSERT_GT(bytes.size(), 24u);
+  EXPECT_EQ(bytes.substr(0, 8), std::string("\x89PNG\r\n\x1a\n", 8));
+  const auto be32 = [&](size_t o) {
+    uint32_t v = 0;
+    for (size_t k = 0; k < 4; ++k) v = (v << 8) | static_cast<unsigned char>(bytes[o + k]);
+    return v;
+  };
+  const uint32_t w = be32(16), h = be32(20);  // IHDR
+  EXPECT_GE(w, 1000u);
+  EXPECT_LE(w, 4000u);
+  EXPECT_GE(h, 700u);
+  EXPECT_LE(h, 4000u);
+  EXPECT_GT(bytes.size(), 20000u);  // curves, ticks and text, not an empty canvas
+  // the SVG form still works; unknown extensions and planes are refused
+  EXPECT_EQ(run("eval --gt " + rp + " --est " + ep + " --plot " + (dir_ / "x.svg").string()).code, 0);
+  EXPECT_EQ(run("eval --gt " + rp + " --est " + ep + " --plot " + (dir_ / "x.txt").string()).code, 2);
+  EXPECT_EQ(run("eval --gt " + rp + " --est " + ep + " --plot " + png + " --plot-plane xw").code, 2);
+  EXPECT_EQ(run("eval --gt " + rp + " --est " + ep + " --plot " + png + " --plot-plane xz").code, 0);
+}
+
+TEST_F(EvalCli, DatasetFolderAsGroundTruth) {
+  const std::string d = std::string(DSMLOOP_SHARED_DATA) + "/desk_checkerboard";
+  if (!fs::exists(d + "/groundtruth_tum.txt") || !fs::is_directory(d + "/mav0"))
+    GTEST_SKIP() << "shared data absent: " << d;
+  // the folder's ground truth (EuRoC layout, expressed for cam0) against its TUM export
+  size_t poses = 0;
+  {
+    std::ifstream f(d + "/groundtruth_tum.txt");
+    for (std::string line; std::getline(f, line);) poses += !line.empty() && line[0] != '#';
+  }
+  const nlohmann::json j = runJson("eval --gt " + d + " --est " + d + "/groundtruth_tum.txt --camera 0 --json");
+  EXPECT_EQ(j["ape"]["n"].get<size_t>(), poses);
+  EXPECT_LT(j["ape"]["rmse"].get<double>(), 1e-6);
+  EXPECT_NEAR(j["ape"]["scale"].get<double>(), 1.0, 1e-6);
+  EXPECT_EQ(run("eval --gt " + d + " --est " + d + "/groundtruth_tum.txt --camera 2").code, 2);
+  EXPECT_EQ(run("eval --gt " + d + " --est " + d + "/groundtruth_tum.txt --gt-format tum").code, 2);
+}
+
+TEST_F(EvalCli, BadAlignValueExitsTwo) {
+  std::string rp, ep;
+  writeScaledPair(&rp, &ep);
+  for (const std::string& args : {"eval --gt " + rp + " --est " + ep + " --align sim4",
+                                  "eval --gt " + rp + " --est " + ep + " --align se3 -a",
+                                  "eval --gt " + rp,  // no estimate
+                                  "eval --gt " + rp + " --est " + (dir_ / "missing.txt").string()}) {
+    const RunResult r = run(args);
+    EXPECT_EQ(r.code, 2) << args << "\n" << r.out;
+    EXPECT_EQ(std::count(r.out.begin(), r.out.end(), '\n'), 1) << args << "\n" << r.out;
+  }
+  EXPECT_NE(run("eval --gt " + rp + " --est " + ep + " --align sim4").out.find("--align 'sim4'"), std::string::npos);
+  EXPECT_NE(run("eval --gt " + rp + " --est " + (dir_ / "missing.txt").string()).out.find("missing.txt"),
+            std::string::npos);
+}
 
 TEST_F(EvalCli, BadInputExitsTwoWithOneLine) {
   const std::string good = write("good.txt", "0 0 0 0 0 0 0 1\n1 1 0 0 0 0 0 1\n2 2 0 0 0 0 0 1\n");
