@@ -214,7 +214,10 @@ void writePlotPng(const std::string& path, const PlotData& d) {
         if (yr > a.box.y && yr < a.box.y + a.box.height) {
           for (int x = a.box.x; x < a.box.x + a.box.width; x += 12)
             cv::line(img, {x, yr}, {std::min(x + 6, a.box.x + a.box.width), yr}, kErr, 1);
-          text(img, fmt::format("dashed: rmse {:.4g}", st.rmse), {a.box.x + 8, a.box.y + 16}, 0.4, kErr);
+          const std::string label = fmt::format("dashed: rmse {:.4g}", st.rmse);
+          cv::rectangle(img, cv::Rect(a.box.x + 4, a.box.y + 3, textWidth(label, 0.4) + 8, 18),
+                        cv::Scalar(255, 255, 255), cv::FILLED);
+          text(img, label, {a.box.x + 8, a.box.y + 16}, 0.4, kErr);
         }
       }
     }
