@@ -5,6 +5,7 @@
 #include <limits>
 
 #include <opencv2/imgcodecs.hpp>
+#include <tbb/parallel_for.h>
 
 #include "dsmloop/synth/scene.h"
 #include "dsmloop/util/options.h"
@@ -13,7 +14,7 @@
 namespace dsmloop::synth {
 
 /// Large surfaces are split into pieces of at most this size (tighter culling per image tile).
-constexpr double kPieceM = 1.0;
+constexpr double kPieceM = 1.5;
 
 // ---------------------------------------------------------------------------------------------
 // Scene
@@ -288,16 +289,30 @@ std::vector<std::string> photoCandidates(const std::string& dir) {
 SceneTextures makeTextures(Scene& scene, const SceneOptions& o, uint64_t seed, std::vector<double>* photo_aspect) {
   SceneTextures t;
   const int n = o.texture_size;
-  uint64_t k = 0;
-  auto next = [&]() { return Rng::mix(seed, 1000 + k++); };
-  for (int i = 0; i < 3; ++i) t.walls.push_back(scene.addTexture(makeProceduralTexture(TextureStyle::Wall, next(), n)));
-  for (int i = 0; i < 3; ++i) t.clutter.push_back(scene.addTexture(makeProceduralTexture(TextureStyle::Clutter, next(), n)));
-  Rng pick(next());
-  t.floor = scene.addTexture(makeProceduralTexture(pick.chance(0.5) ? TextureStyle::Floor : TextureStyle::Wood, next(), n));
-  t.ceiling = scene.addTexture(makeProceduralTexture(TextureStyle::Ceiling, next(), n));
-  t.wood = scene.addTexture(makeProceduralTexture(TextureStyle::Wood, next(), n));
-  const int ps = std::max(64, n / 2);
-  for (int i = 0; i < 3; ++i) t.posters.push_back(scene.addTexture(makeProceduralTexture(TextureStyle::Poster, next(), ps)));
+  const int ps = std::max(256, n / 2);
+  Rng pick(Rng::mix(seed, 999));
+  const TextureStyle floor_style = pick.chance(0.5) ? TextureStyle::Floor : TextureStyle::Wood;
+  // All procedural textures, generated in parallel (each from its own seed: deterministic).
+  struct Job {
+    TextureStyle style;
+    int size;
+  };
+  const std::vector<Job> jobs = {{TextureStyle::Wall, n},      {TextureStyle::Wall, n},    {TextureStyle::Wall, n},
+                                 {TextureStyle::Clutter, n},   {TextureStyle::Clutter, n}, {TextureStyle::Clutter, n},
+                                 {floor_style, n},             {TextureStyle::Ceiling, n}, {TextureStyle::Wood, n},
+                                 {TextureStyle::Poster, ps},   {TextureStyle::Poster, ps}, {TextureStyle::Poster, ps}};
+  std::vector<Texture> made(jobs.size());
+  tbb::parallel_for(size_t{0}, jobs.size(), [&](size_t i) {
+    made[i] = makeProceduralTexture(jobs[i].style, Rng::mix(seed, 1000 + i), jobs[i].size);
+  });
+  std::vector<int> id;
+  for (Texture& m : made) id.push_back(scene.addTexture(std::move(m)));
+  t.walls = {id[0], id[1], id[2]};
+  t.clutter = {id[3], id[4], id[5]};
+  t.floor = id[6];
+  t.ceiling = id[7];
+  t.wood = id[8];
+  t.posters = {id[9], id[10], id[11]};
   cv::Mat lamp(8, 8, CV_32F, cv::Scalar(1.0));
   t.lamp = scene.addTexture(Texture::fromImage(lamp, 8));
   std::vector<std::string> used;
@@ -419,9 +434,12 @@ void buildRing(Scene& scene, const SceneOptions& o, uint64_t seed, bool aliasing
   const int n = o.texture_size;
   Rng varied(Rng::mix(seed, 11));
   // Plates: small distinct signs, the only difference between aliased places.
+  std::vector<Texture> plate_tex(16);
+  tbb::parallel_for(0, 16, [&](int i) {
+    plate_tex[static_cast<size_t>(i)] = makeProceduralTexture(TextureStyle::Poster, Rng::mix(seed, 5000 + i), 256);
+  });
   std::vector<int> plates;
-  for (int i = 0; i < 16; ++i)
-    plates.push_back(scene.addTexture(makeProceduralTexture(TextureStyle::Poster, Rng::mix(seed, 5000 + i), 128)));
+  for (Texture& p : plate_tex) plates.push_back(scene.addTexture(std::move(p)));
   int plate_i = 0;
   const Vec3 up = Vec3::UnitZ();
   for (int side = 0; side < 4; ++side) {
@@ -483,7 +501,7 @@ void buildRing(Scene& scene, const SceneOptions& o, uint64_t seed, bool aliasing
         add(door);
         Quad plate = wallQuad({door_x + 1.25, -A + 0.01}, {door_x + 1.0, -A + 0.01}, 1.45, 1.6);
         plate.texture = plates[static_cast<size_t>(plate_i++ % plates.size())];
-        posterMapping(plate, 128);
+        posterMapping(plate, 256);
         add(plate);
         const double px = x0 + rng.uniform(0.6, seg - 0.6);
         const double ph = rng.uniform(0.5, 0.8);

@@ -78,14 +78,14 @@ double logUniform(Rng& rng, double lo, double hi) { return lo * std::pow(hi / lo
 void addShapes(cv::Mat& img, int count, double smin, double smax, double vlo, double vhi, Rng& rng,
                const cv::Mat* fill_noise = nullptr) {
   const int n = img.cols;
+  cv::Mat mask;  // for shapes filled with noise; cleared where used
+  if (fill_noise) mask = cv::Mat(n, n, CV_8U, cv::Scalar(0));
   for (int i = 0; i < count; ++i) {
     const double size = logUniform(rng, smin, smax);
     const cv::Point2f c(static_cast<float>(rng.uniform(0, n)), static_cast<float>(rng.uniform(0, n)));
     const double value = rng.uniform(vlo, vhi);
     const int kind = rng.integer(0, 9);
     const bool textured = fill_noise != nullptr && rng.chance(0.3);
-    cv::Mat mask;
-    if (textured) mask = cv::Mat(n, n, CV_8U, cv::Scalar(0));
     cv::Mat& target = textured ? mask : img;
     const cv::Scalar col = textured ? cv::Scalar(255) : cv::Scalar(value);
     if (kind <= 3) {  // rectangle, axis-aligned or rotated
@@ -128,13 +128,24 @@ void addShapes(cv::Mat& img, int count, double smin, double smax, double vlo, do
     }
     if (textured) {
       const float base = static_cast<float>(value), amp = static_cast<float>(rng.uniform(0.05, 0.2));
-      for (int y = 0; y < n; ++y) {
-        const uint8_t* mk = mask.ptr<uint8_t>(y);
-        const float* nz = fill_noise->ptr<float>(y);
-        float* out = img.ptr<float>(y);
-        for (int x = 0; x < n; ++x)
-          if (mk[x]) out[x] = base + amp * nz[x];
-      }
+      // The shape lies within `size` (+ stroke width) of its centre: visit only the wrapped
+      // copies of that square.
+      const int r = static_cast<int>(size) + 8;
+      const cv::Rect around(cvRound(c.x) - r, cvRound(c.y) - r, 2 * r + 1, 2 * r + 1);
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dx = -1; dx <= 1; ++dx) {
+          const cv::Rect box = (around + cv::Point(dx * n, dy * n)) & cv::Rect(0, 0, n, n);
+          for (int y = box.y; y < box.y + box.height; ++y) {
+            uint8_t* mk = mask.ptr<uint8_t>(y);
+            const float* nz = fill_noise->ptr<float>(y);
+            float* out = img.ptr<float>(y);
+            for (int x = box.x; x < box.x + box.width; ++x)
+              if (mk[x]) {
+                out[x] = base + amp * nz[x];
+                mk[x] = 0;
+              }
+          }
+        }
     }
   }
 }
