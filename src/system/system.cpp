@@ -412,14 +412,8 @@ bool System::bootstrap(const InitResult& init) {
   return true;
 }
 
-void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
-  adoptReference();
-  Timer timer;
-  FrameRecord rec;
-  rec.index = index;
-  rec.t_ns = t_ns;
-  Keyframe& ref = *ref_ptr_;
-  // Motion hypotheses relative to the reference: constant velocity, half, none, double.
+TrackResult System::trackWithHypotheses(const ImagePyramid& pyr) {
+  // Motion hypotheses relative to the reference: constant velocity, none, half, double.
   const SE3 vel = T_last_ref_ * T_prev_ref_.inverse();  // last motion (cur_from_prev), in ref frame terms
   std::vector<SE3> hyps;
   hyps.push_back(vel * T_last_ref_);
@@ -443,6 +437,30 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
       if (r.ok && r.rmse < best.rmse) best = r;
     }
   }
+  return best;
+}
+
+void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
+  adoptReference();
+  Timer timer;
+  FrameRecord rec;
+  rec.index = index;
+  rec.t_ns = t_ns;
+  TrackResult best = trackWithHypotheses(pyr);
+  if (!best.ok) {
+    // The mapper may be finishing a newer keyframe: wait for it and try against that one.
+    bool newer = false;
+    {
+      std::lock_guard<std::mutex> lock(job_mutex_);
+      newer = mapper_busy_ || published_.has_value();
+    }
+    if (newer) {
+      waitMappingIdle();
+      adoptReference();
+      best = trackWithHypotheses(pyr);
+    }
+  }
+  Keyframe& ref = *ref_ptr_;
   timings_.add("track", timer.elapsedMs());
   if (!best.ok) {
     ++stats_.lost;
@@ -484,9 +502,18 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
   const bool need_kf = score > 1.0 || best.rmse > ko.rmse_growth * first_rmse_ || dt > ko.max_interval_s;
   if (!need_kf) return;
+  spdlog::debug("keyframe wanted at frame {}: flow_t {:.1f} flow_rt {:.1f} a {:.3f} rmse {:.2f} (first {:.2f}) dt {:.2f}", index,
+                best.flow_t, best.flow_rt, best.a, best.rmse, first_rmse_, dt);
   {
-    std::lock_guard<std::mutex> lock(job_mutex_);
-    if (mapper_busy_) return;  // the mapper is still on the last keyframe: ask again next frame
+    std::unique_lock<std::mutex> lock(job_mutex_);
+    if (mapper_busy_) {
+      // The mapper is still on the last keyframe. Usually tracking goes on against the current
+      // reference and asks again next frame; when the view has moved on too far, it waits.
+      if (score < ko.urgent_score) return;
+      Timer tw;
+      job_cv_.wait(lock, [this] { return !mapper_busy_; });
+      timings_.add("wait_mapper", tw.elapsedMs());
+    }
   }
   KeyframeJob job;
   job.light.a = ref.light.a + best.a - std::log(exposure / ref.exposure);

@@ -29,11 +29,12 @@ struct KeyframeOptions {
   double affine_weight = 2.0;           ///< weight of |relative a|
   double rmse_growth = 2.0;             ///< new keyframe when the RMSE exceeds this x the first one
   double max_interval_s = 2.0;          ///< new keyframe at least this often
+  double urgent_score = 8.0;             ///< with a busy mapper, tracking waits for it above this score
 
   template <class V>
   void visit(V& v) {
     v("flow_t_weight", flow_t_weight); v("flow_rt_weight", flow_rt_weight); v("affine_weight", affine_weight);
-    v("rmse_growth", rmse_growth); v("max_interval_s", max_interval_s);
+    v("rmse_growth", rmse_growth); v("max_interval_s", max_interval_s); v("urgent_score", urgent_score);
   }
   void check() const {
     requireOption(flow_t_weight >= 0 && flow_rt_weight >= 0 && affine_weight >= 0, "keyframe weights", "must be >= 0");
@@ -139,6 +140,7 @@ class System {
   /// Switches tracking to the newest published reference keyframe, if there is one.
   void adoptReference();
   std::unique_ptr<Tracker> makeTracker(Keyframe& ref);
+  TrackResult trackWithHypotheses(const ImagePyramid& pyr);
   bool bootstrap(const InitResult& init);
   void track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
   Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,

@@ -1,0 +1,118 @@
+// Whole pipeline on a short synthetic sequence rendered by the project's own renderer:
+// the trajectory error after Sim(3) alignment is bounded, every frame after initialisation has
+// a pose, and the deterministic mode gives the same trajectory bit for bit.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "dsmloop/eval/eval.h"
+#include "dsmloop/io/trajectory.h"
+#include "dsmloop/synth/synth.h"
+#include "dsmloop/system/runner.h"
+
+namespace dsmloop {
+namespace {
+
+std::string tempDir(const std::string& name) {
+  const auto p = std::filesystem::temp_directory_path() / ("dsmloop_pipeline_" + std::to_string(::getpid()) + "_" + name);
+  std::filesystem::remove_all(p);
+  return p.string();
+}
+
+std::string readFile(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+double pathLength(const Trajectory& t) {
+  double len = 0;
+  for (size_t i = 1; i < t.size(); ++i) len += (t.T_world_cam[i].translation() - t.T_world_cam[i - 1].translation()).norm();
+  return len;
+}
+
+class Pipeline : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    synth::SynthOptions so;
+    so.scene.name = "room";
+    so.trajectory.name = "circle";
+    so.frames = 160;
+    so.seed = 3;
+    dataset_ = new std::string(tempDir("room"));
+    synth::renderDataset(so, *dataset_);
+  }
+  static void TearDownTestSuite() {
+    std::filesystem::remove_all(*dataset_);
+    delete dataset_;
+  }
+  static std::string* dataset_;
+};
+std::string* Pipeline::dataset_ = nullptr;
+
+TEST_F(Pipeline, SyntheticRoomApeUnderOnePercentOfPath) {
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  const std::string out = tempDir("out1");
+  const RunSummary s = runDataset(*dataset_, cfg, out, false);
+  EXPECT_EQ(s.frames, 160u);
+  EXPECT_EQ(s.lost, 0);
+  // Initialisation needs a few frames of parallax; every frame from its first frame on is tracked.
+  EXPECT_GE(s.frames_tracked, 150u);
+  const Trajectory gt = readTrajectory(*dataset_ + "/groundtruth_tum.txt");
+  const Trajectory est = readTrajectory(out + "/trajectory.txt");
+  EvalOptions eo;
+  eo.align = true;
+  eo.correct_scale = true;
+  const EvalResult r = evaluate(gt, est, eo);
+  const double len = pathLength(gt);
+  std::printf("APE rmse %.4f m over a %.2f m path (%.3f %%), %zu keyframes\n", r.ape.stats.rmse, len,
+              100.0 * r.ape.stats.rmse / len, s.keyframes);
+  EXPECT_LT(r.ape.stats.rmse, 0.01 * len);
+  EXPECT_TRUE(std::filesystem::exists(out + "/keyframes.txt"));
+  EXPECT_TRUE(std::filesystem::exists(out + "/map.ply"));
+  EXPECT_TRUE(std::filesystem::exists(out + "/config.yaml"));
+  const std::string run_json = readFile(out + "/run.json");
+  for (const char* key : {"\"frames\"", "\"frames_tracked\"", "\"keyframes\"", "\"points\"", "\"lost\"", "\"wall_s\"",
+                          "\"fps\"", "\"stages\"", "\"peak_memory_mib\"", "\"config\""})
+    EXPECT_NE(run_json.find(key), std::string::npos) << key;
+  std::filesystem::remove_all(out);
+}
+
+TEST_F(Pipeline, DeterministicModeIsBitForBitRepeatable) {
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  cfg.dataset.max_frames = 80;
+  const std::string a = tempDir("det_a"), b = tempDir("det_b");
+  runDataset(*dataset_, cfg, a, false);
+  runDataset(*dataset_, cfg, b, false);
+  const std::string ta = readFile(a + "/trajectory.txt"), tb = readFile(b + "/trajectory.txt");
+  EXPECT_FALSE(ta.empty());
+  EXPECT_EQ(ta, tb);
+  EXPECT_EQ(readFile(a + "/map.ply"), readFile(b + "/map.ply"));
+  std::filesystem::remove_all(a);
+  std::filesystem::remove_all(b);
+}
+
+TEST_F(Pipeline, ReversedSequenceIsTracked) {
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  cfg.dataset.reverse = true;
+  const std::string out = tempDir("rev");
+  const RunSummary s = runDataset(*dataset_, cfg, out, false);
+  EXPECT_GE(s.frames_tracked, 150u);
+  const Trajectory gt = readTrajectory(*dataset_ + "/groundtruth_tum.txt");
+  const Trajectory est = readTrajectory(out + "/trajectory.txt");
+  EvalOptions eo;
+  eo.align = true;
+  eo.correct_scale = true;
+  const EvalResult r = evaluate(gt, est, eo);
+  EXPECT_LT(r.ape.stats.rmse, 0.01 * pathLength(gt));
+  std::filesystem::remove_all(out);
+}
+
+}  // namespace
+}  // namespace dsmloop
