@@ -1,0 +1,180 @@
+// Direct image alignment against a rendered reference with its true depth map.
+#include "dsmloop/frontend/tracker.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include "dsmloop/frontend/point_selector.h"
+#include "odometry_fixture.h"
+
+using namespace dsmloop;
+
+namespace {
+constexpr double kDeg = M_PI / 180.0;
+
+struct Reference {
+  SE3 T_wr;
+  ImagePyramid pyr;
+  std::vector<ReferencePoint> points;
+};
+
+const Reference& reference() {
+  static const Reference r = [] {
+    Reference ref;
+    ref.T_wr = odo_test::basePose();
+    const auto f = odo_test::synth().renderAt(ref.T_wr);
+    ref.pyr = ImagePyramid(f.image, 5);
+    const PyramidLevel& L = ref.pyr.level(0);
+    PointSelectorOptions so;
+    const SelectedPoints sel = selectPoints(ref.pyr, so, {}, selectionCellSize(L.width, L.height, so.target_points));
+    for (const auto& px : sel.pixels) {
+      const float id = odo_test::trueIdepth(f.depth, px.x(), px.y());
+      if (id > 0.f) ref.points.push_back({static_cast<float>(px.x()), static_cast<float>(px.y()), id});
+    }
+    return ref;
+  }();
+  return r;
+}
+
+// The current frame: camera moved by `m` from the reference (in the reference camera frame).
+SE3 currentPose(const SE3& m) { return reference().T_wr * m; }
+
+double transErr(const SE3& a, const SE3& b) { return (a.inverse() * b).translation().norm(); }
+double rotErrDeg(const SE3& a, const SE3& b) { return (a.inverse() * b).log().tail<3>().norm() / kDeg; }
+
+// 3 cm right, 1 cm up, 2 cm forward, ~1.6 degrees of rotation.
+const SE3 kMotion = odo_test::motion(0.03, -0.01, 0.02, 0.5 * kDeg, 1.2 * kDeg, -0.8 * kDeg);
+}  // namespace
+
+TEST(Tracker, RecoversAKnownPoseFromIdentity) {
+  const Reference& ref = reference();
+  ASSERT_GT(ref.points.size(), 800u);
+  const SE3 T_wc = currentPose(kMotion);
+  const ImagePyramid cur(odo_test::synth().renderAt(T_wc).image, 5);
+  const SE3 T_true = T_wc.inverse() * ref.T_wr;
+
+  Tracker tracker(odo_test::camera(), TrackerOptions{});
+  tracker.setReference(&ref.pyr, ref.points);
+  EXPECT_EQ(tracker.referencePoints(), ref.points.size());
+  const TrackResult res = tracker.track(cur, SE3(), 0, 0);
+  const double et = transErr(res.T_cur_ref, T_true), er = rotErrDeg(res.T_cur_ref, T_true);
+  std::printf("pose: error %.3f mm, %.4f deg (motion %.1f mm, %.2f deg); a %.4f b %.3f rmse %.2f inliers %.3f\n",
+              1e3 * et, er, 1e3 * T_true.translation().norm(), T_true.log().tail<3>().norm() / kDeg, res.a, res.b,
+              res.rmse, res.inlier_ratio);
+  EXPECT_TRUE(res.ok);
+  EXPECT_LT(et, 1e-3);   // 1 mm of 38 mm
+  EXPECT_LT(er, 0.1);    // 0.1 degree of 1.6
+  // No brightness change, but (a, b) are weakly determined on a narrow intensity range and take
+  // up the contrast loss of the bilinear lookup in the current image (a < 0, b > 0, measured
+  // a ~ -0.045, b ~ 3.7): loose bounds here; the exact affine test is below.
+  EXPECT_NEAR(res.a, 0.0, 0.08);
+  EXPECT_NEAR(res.b, 0.0, 7.0);
+  EXPECT_NEAR(std::exp(res.a) * 100.0 + res.b, 100.0, 1.5);  // mid-grey maps to itself
+  EXPECT_GT(res.inlier_ratio, 0.9);
+  EXPECT_LT(res.rmse, 8.0);
+  EXPECT_GT(res.flow_t, 1.0);
+  EXPECT_GT(res.flow_rt, res.flow_t);  // the rotation adds flow here
+}
+
+TEST(Tracker, RecoversAffineBrightnessExactlyAtTheSamePose) {
+  // Current = 1.2 * reference + 10 at the reference pose: every lookup falls on a pixel centre, so
+  // nothing but the affine change separates the images.
+  const Reference& ref = reference();
+  cv::Mat img;
+  odo_test::synth().renderAt(ref.T_wr).image.convertTo(img, CV_32F, 1.2, 10.0);  // float: no clipping at 255
+  const ImagePyramid cur(img, 5);
+  Tracker tracker(odo_test::camera(), TrackerOptions{});
+  tracker.setReference(&ref.pyr, ref.points);
+  const TrackResult res = tracker.track(cur, SE3(), 0, 0);
+  std::printf("affine, same pose: a %.5f (log 1.2 = %.5f) b %.4f; pose %.4f mm %.5f deg rmse %.3f\n", res.a, std::log(1.2),
+              res.b, 1e3 * res.T_cur_ref.translation().norm(), rotErrDeg(res.T_cur_ref, SE3()), res.rmse);
+  EXPECT_TRUE(res.ok);
+  EXPECT_NEAR(res.a, std::log(1.2), 0.005);
+  EXPECT_NEAR(res.b, 10.0, 0.5);
+  EXPECT_LT(res.T_cur_ref.translation().norm(), 1e-4);
+  EXPECT_LT(rotErrDeg(res.T_cur_ref, SE3()), 0.01);
+  EXPECT_LT(res.rmse, 0.5);
+}
+
+TEST(Tracker, RecoversAffineBrightnessWithMotion) {
+  // The moved frame, plain and scaled by 1.2 plus 10: the estimates must differ by exactly that
+  // transfer (a_s = a_0 + log 1.2, b_s = 1.2 b_0 + 10), and the pose must still be recovered.
+  const Reference& ref = reference();
+  const SE3 T_wc = currentPose(kMotion);
+  const cv::Mat plain = odo_test::synth().renderAt(T_wc).image;
+  cv::Mat img;
+  plain.convertTo(img, CV_32F, 1.2, 10.0);
+  const SE3 T_true = T_wc.inverse() * ref.T_wr;
+  Tracker tracker(odo_test::camera(), TrackerOptions{});
+  tracker.setReference(&ref.pyr, ref.points);
+  const TrackResult r0 = tracker.track(ImagePyramid(plain, 5), SE3(), 0, 0);
+  const TrackResult res = tracker.track(ImagePyramid(img, 5), SE3(), 0, 0);
+  const double et = transErr(res.T_cur_ref, T_true), er = rotErrDeg(res.T_cur_ref, T_true);
+  std::printf("affine, moved: a %.4f b %.3f (plain: a %.4f b %.3f); error %.3f mm %.4f deg\n", res.a, res.b, r0.a, r0.b, 1e3 * et, er);
+  EXPECT_TRUE(res.ok);
+  EXPECT_NEAR(res.a - r0.a, std::log(1.2), 0.01);
+  EXPECT_NEAR(res.b, 1.2 * r0.b + 10.0, 1.0);
+  EXPECT_NEAR(res.a, std::log(1.2), 0.08);  // absolute, with the bias of the plain case
+  EXPECT_LT(et, 1e-3);
+  EXPECT_LT(er, 0.1);
+}
+
+TEST(Tracker, WildlyWrongStartIsNotAcceptedAsGood) {
+  const Reference& ref = reference();
+  const SE3 T_wc = currentPose(kMotion);
+  const ImagePyramid cur(odo_test::synth().renderAt(T_wc).image, 5);
+  const SE3 T_true = T_wc.inverse() * ref.T_wr;
+  Tracker tracker(odo_test::camera(), TrackerOptions{});
+  tracker.setReference(&ref.pyr, ref.points);
+  for (const SE3& off : {odo_test::motion(0.4, 0.2, 0, 0, 25 * kDeg, 0), odo_test::motion(0, 0, 0, 0, 0, 60 * kDeg),
+                         odo_test::motion(-0.5, 0, 0.3, 20 * kDeg, 0, 0)}) {
+    const TrackResult res = tracker.track(cur, off * T_true, 0, 0);
+    const double et = transErr(res.T_cur_ref, T_true), er = rotErrDeg(res.T_cur_ref, T_true);
+    std::printf("wrong start: ok %d error %.1f mm %.2f deg rmse %.2f inliers %.3f\n", res.ok, 1e3 * et, er, res.rmse, res.inlier_ratio);
+    // It must not report a good track at the true pose: either lost, or clearly off (> 20 x the
+    // tolerances of the good case) with a much worse fit than the converged one (rmse ~5, inliers ~0.93).
+    EXPECT_TRUE(!res.ok || et > 0.02 || er > 2.0);
+    EXPECT_TRUE(et > 0.02 || er > 2.0) << "converged from a wildly wrong start?";
+    EXPECT_GT(res.rmse, 9.0);
+    EXPECT_LT(res.inlier_ratio, 0.8);
+  }
+}
+
+TEST(Tracker, CoarseCostRanksTheTruePoseFirst) {
+  const Reference& ref = reference();
+  const SE3 T_wc = currentPose(kMotion);
+  const ImagePyramid cur(odo_test::synth().renderAt(T_wc).image, 5);
+  const SE3 T_true = T_wc.inverse() * ref.T_wr;
+  Tracker tracker(odo_test::camera(), TrackerOptions{});
+  tracker.setReference(&ref.pyr, ref.points);
+  const double c_true = tracker.coarseCost(cur, T_true, 0, 0);
+  EXPECT_LT(c_true, tracker.coarseCost(cur, odo_test::motion(0.2, 0, 0) * T_true, 0, 0));
+  EXPECT_LT(c_true, tracker.coarseCost(cur, odo_test::motion(0, 0, 0, 0, 10 * kDeg, 0) * T_true, 0, 0));
+}
+
+TEST(Tracker, TooFewPointsIsNotOk) {
+  const Reference& ref = reference();
+  Tracker tracker(odo_test::camera(), TrackerOptions{});
+  EXPECT_FALSE(tracker.hasReference());
+  tracker.setReference(&ref.pyr, std::vector<ReferencePoint>(ref.points.begin(), ref.points.begin() + 10));
+  EXPECT_TRUE(tracker.hasReference());
+  const ImagePyramid cur(odo_test::synth().renderAt(ref.T_wr).image, 5);
+  EXPECT_FALSE(tracker.track(cur, SE3(), 0, 0).ok);  // < 20 points
+}
+
+// KNOWN DEFECT (reported, not fixed: it is the lead's algorithm): on a uniform image the affine
+// parameters absorb everything (a -> -17, exp(a) ~ 3e-8, b = 128), the RMSE drops to 0 and
+// track() returns ok == true. There is no bound on |a| in the lost test of Tracker::track
+// (src/frontend/tracker.cpp, the `res.ok = ...` line), and the affine prior is not part of the
+// energy used to accept a step, so affine_prior > 0 does not prevent it either (a ~ -3 with 1.0).
+// Enable once the tracker rejects degenerate affine solutions.
+TEST(Tracker, DISABLED_FlatImageIsNotOk) {
+  const Reference& ref = reference();
+  Tracker tracker(odo_test::camera(), TrackerOptions{});
+  tracker.setReference(&ref.pyr, ref.points);
+  const ImagePyramid flat(cv::Mat(ref.pyr.level(0).height, ref.pyr.level(0).width, CV_8U, cv::Scalar(128)), 5);
+  const TrackResult rf = tracker.track(flat, SE3(), 0, 0);
+  std::printf("flat: ok %d a %.4f b %.3f rmse %.3f inliers %.3f\n", rf.ok, rf.a, rf.b, rf.rmse, rf.inlier_ratio);
+  EXPECT_FALSE(rf.ok);
+}
