@@ -27,8 +27,8 @@ std::string trajectoryDescription(const std::string& name) {
   if (name == "figure8") return "figure8 (room): 4 x 1.6 m figure eight looking ahead, 0.7-1.15 m/s, 14 s per loop";
   if (name == "excursion")
     return "excursion (room: 5-petal wander through the room, 0.6 m/s, ~20 s; ring scenes: one weaving lap "
-           "of the corridor looking left and right, 0.8 m/s, ~46 s) returning to the start";
-  if (name == "corridor_laps") return "corridor_laps (ring scenes): laps of the corridor at 1 m/s looking ahead, ~37 s per lap";
+           "of the corridor looking left and right, 0.8 m/s, ~45 s) returning to the start";
+  if (name == "corridor_laps") return "corridor_laps (ring scenes): laps of the corridor at 1 m/s looking ahead, ~36 s per lap";
   return name + ": unknown";
 }
 

@@ -95,7 +95,7 @@ TEST(SynthTrajectory, CorridorLapsGoesAroundTheRing) {
     turned += std::atan2(a.x() * b.y() - a.y() * b.x(), a.x() * b.x() + a.y() * b.y());
   }
   EXPECT_NEAR(turned, 2 * M_PI, 0.05);
-  EXPECT_NEAR(T, 36.7, 1.5);
+  EXPECT_NEAR(T, 35.9, 0.5);  // the squircle centre line at 1 m/s
 }
 
 TEST(SynthTrajectory, WrongSceneOrNameIsAnInputError) {
