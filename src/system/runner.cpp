@@ -55,6 +55,18 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   const PinholeCamera cam = stream.camera();
   spdlog::info("{}: {} frames, format {}, camera {}x{} fx {:.1f}", path, ds->size(), ds->format(), cam.width, cam.height, cam.fx);
   System system(cam, config.system);
+  // Place recognition: the shipped vocabulary unless another file is named ("none": off).
+  Vocabulary vocabulary;
+  std::string vocab_path;
+  if (config.system.vocabulary != "none") {
+    vocab_path = config.system.vocabulary.empty() ? findDefaultVocabulary() : config.system.vocabulary;
+    if (vocab_path.empty()) {
+      spdlog::warn("no default vocabulary found (data/vocab/default.dsmvoc): place recognition is off; pass --vocab FILE");
+    } else {
+      vocabulary = Vocabulary::load(vocab_path);
+      system.setVocabulary(&vocabulary);
+    }
+  }
   Progress bar("frames", ds->size(), progress);
   const auto t0 = std::chrono::steady_clock::now();
   RunSummary sum;
@@ -141,6 +153,22 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     st[name] = {{"mean_ms", s.meanMs()}, {"max_ms", s.max_ms}, {"count", s.count}};
   j["stages"] = st;
   j["config"] = optionsToJson(config);
+  j["place"] = {{"vocabulary", vocab_path.empty() ? std::string("none") : vocab_path},
+                {"queries", system.stats().place_queries},
+                {"keyframes_with_candidates", [&] {
+                   int n = 0;
+                   for (size_t i = 0; i < system.map().size(); ++i) n += system.map().keyframe(i).place_candidates.empty() ? 0 : 1;
+                   return n;
+                 }()}};
+  {
+    size_t corners = 0, corner_points = 0;
+    for (size_t i = 0; i < system.map().size(); ++i) {
+      corners += system.map().keyframe(i).corners.size();
+      for (const MapPoint& p : system.map().keyframe(i).points) corner_points += p.is_corner ? 1 : 0;
+    }
+    j["corners"] = {{"enabled", config.system.corners}, {"detected", corners}, {"points_from_corners", corner_points},
+                    {"share_of_points", sum.points ? static_cast<double>(corner_points) / static_cast<double>(sum.points) : 0.0}};
+  }
   if (auto gt = ds->groundTruth(); gt && traj.size() >= 3) {
     try {
       EvalOptions eo;

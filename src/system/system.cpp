@@ -315,6 +315,27 @@ void System::optimiseWindow() {
   timings_.add("ba", t.elapsedMs());
 }
 
+void System::addToPlaceDatabase(Keyframe& kf, const std::vector<Keyframe*>& near) {
+  Timer t;
+  std::vector<OrbDescriptor> desc;
+  desc.reserve(kf.corners.size());
+  for (const KeyframeCorner& c : kf.corners) desc.push_back(c.descriptor);
+  const BowVector bow = vocabulary_->transform(desc);
+  std::unordered_set<KeyframeId> excluded;
+  for (const Keyframe* k : near) excluded.insert(k->id);
+  // Reference score: the previous keyframe, as ORB-SLAM and LDSO normalise.
+  double ref_score = 0;
+  if (kf.id > 0 && database_.contains(kf.id - 1)) ref_score = Vocabulary::score(bow, database_.bow(kf.id - 1));
+  PlaceQueryOptions q = options_.place;
+  const std::vector<PlaceCandidate> cands = database_.query(bow, q, ref_score, excluded);
+  kf.place_candidates.clear();
+  for (const PlaceCandidate& c : cands) kf.place_candidates.push_back({static_cast<int>(c.id), c.normalised});
+  ++stats_.place_queries;
+  stats_.place_candidates += static_cast<int>(kf.place_candidates.size());
+  database_.add(kf.id, bow);
+  timings_.add("place", t.elapsedMs());
+}
+
 std::unique_ptr<Tracker> System::makeTracker(Keyframe& ref) {
   std::vector<ReferencePoint> pts;
   const SE3 T_ref_world = ref.T_world_cam.inverse();
@@ -366,6 +387,10 @@ bool System::bootstrap(const InitResult& init) {
   // Normalise the scale: median inverse depth of the first keyframe's points = 1 (only for the
   // first segment; later segments keep the scale of the anchor as it is).
   selectCandidates(kf1, cur.image);
+  if (vocabulary_) {
+    addToPlaceDatabase(kf0, {&kf0, &kf1});
+    addToPlaceDatabase(kf1, {&kf0, &kf1});
+  }
   state_ = State::Tracking;
   tracker_ = makeTracker(kf1);
   ref_ptr_ = &kf1;
@@ -553,6 +578,11 @@ void System::mapKeyframe(KeyframeJob job) {
       k.candidates.clear();
       k.candidates.shrink_to_fit();
     }
+  }
+  if (vocabulary_) {
+    std::vector<Keyframe*> near = win;
+    for (Keyframe* k : covisible(kf, win)) near.push_back(k);
+    addToPlaceDatabase(kf, near);
   }
   ReferenceUpdate up;
   up.tracker = makeTracker(kf);

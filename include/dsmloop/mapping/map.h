@@ -73,6 +73,9 @@ struct Keyframe {
   std::vector<CandidatePoint> candidates;
   std::vector<KeyframeCorner> corners;
   int segment = 0;  ///< map segment (a new one starts after tracking is lost)
+  /// Place-recognition candidates of this keyframe (older keyframe id, normalised BoW score),
+  /// best first, the active window and covisible keyframes excluded: input of loop closure.
+  std::vector<std::pair<int, double>> place_candidates;
 };
 
 /// Owns all keyframes. Access from several threads goes through mutex().

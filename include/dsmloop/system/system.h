@@ -19,6 +19,8 @@
 #include "dsmloop/mapping/map.h"
 #include "dsmloop/mapping/photometric_ba.h"
 #include "dsmloop/place/corners.h"
+#include "dsmloop/place/database.h"
+#include "dsmloop/place/vocabulary.h"
 #include "dsmloop/util/timer.h"
 
 namespace dsmloop {
@@ -57,6 +59,8 @@ struct SystemOptions {
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
   bool corners = true;              ///< FAST corners in the point selection
   CornerOptions corner;             ///< (corner.cell_px is set to the selection grid)
+  std::string vocabulary;           ///< BoW vocabulary file; "" = the shipped default, "none" = no place recognition
+  PlaceQueryOptions place;          ///< keyframe database queries
   int seed = 42;
 
   template <class V>
@@ -64,10 +68,11 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe);
     v("window_size", window_size); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner); v("seed", seed);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
+    v("vocabulary", vocabulary); v("place", place); v("seed", seed);
   }
   void check() const {
-    tracker.check(); selector.check(); corner.check(); ba.check(); init.check(); keyframe.check();
+    tracker.check(); selector.check(); corner.check(); place.check(); ba.check(); init.check(); keyframe.check();
     requireOption(window_size >= 2 && window_size <= 30, "window_size", "must be in [2, 30]");
     requireOption(covisible_keyframes >= 0, "covisible_keyframes", "must be >= 0");
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
@@ -87,6 +92,7 @@ struct FrameRecord {
 
 struct SystemStats {
   int frames = 0, frames_tracked = 0, lost = 0, initialisations = 0, skipped = 0;
+  int place_queries = 0, place_candidates = 0;
 };
 
 class System {
@@ -98,6 +104,10 @@ class System {
   void addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms = 0.0);
   /// Call for a frame that could not be read (counted, not tracked).
   void skipFrame(size_t index, int64_t t_ns);
+  /// Enables place recognition: every keyframe's corner descriptors become a BoW vector in the
+  /// keyframe database, queried before it is added. The vocabulary must outlive the System.
+  void setVocabulary(const Vocabulary* vocabulary) { vocabulary_ = vocabulary; }
+  const KeyframeDatabase& database() const { return database_; }
   /// Waits for the mapping thread to finish its work; call before reading the results.
   void finish();
 
@@ -180,6 +190,9 @@ class System {
   double last_a_ = 0, last_b_ = 0;
   std::optional<SE3> anchor_T_world_cam_;  ///< where a new segment starts (last good pose)
   int cell_size_ = 0;
+  const Vocabulary* vocabulary_ = nullptr;
+  KeyframeDatabase database_;
+  void addToPlaceDatabase(Keyframe& kf, const std::vector<Keyframe*>& window_and_covisible);
 };
 
 }  // namespace dsmloop
