@@ -122,6 +122,36 @@ struct PointLin {
 constexpr size_t kChunk = 256;  // fixed chunks: the sums do not depend on thread scheduling
 }  // namespace
 
+ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host, const Keyframe& target,
+                                        const PinholeCamera& cam, const BundleAdjustmentOptions& o) {
+  // The same state, pair pose and evalObs as bundleAdjust; the per-pixel rows are expanded from
+  // evalObs's reduced form J_k = M * z_k with z_k as evalObs builds it.
+  ObservationJacobian out;
+  const FrameState fh{host.T_world_cam.inverse(), host.light.a, host.light.b};
+  const FrameState ft{target.T_world_cam.inverse(), target.light.a, target.light.b};
+  const SE3 T_th = ft.T_cw * fh.T_cw.inverse();
+  const PairPose pp{T_th.rotation(), T_th.translation()};
+  ObsLin ol;
+  if (!evalObs(p, host, target, fh, ft, pp, cam, o, true, &ol)) return out;
+  out.valid = true;
+  out.energy = ol.energy;
+  out.sum_sq = ol.sum_sq;
+  const Vec3 pt = pp.R * cam.unproject(Vec2(p.u, p.v)) + pp.t * static_cast<double>(p.idepth);
+  const double u = cam.fx * pt.x() / pt.z() + cam.cx, v = cam.fy * pt.y() / pt.z() + cam.cy;
+  const PyramidLevel& L = target.pyramid.level(0);
+  const double alpha = std::exp(ft.a - fh.a) * target.exposure / host.exposure;
+  for (int k = 0; k < kPatternSize; ++k) {
+    const Eigen::Vector3f d = interpolateDI(L.data(), static_cast<float>(u) + kPattern[k][0], static_cast<float>(v) + kPattern[k][1], L.width);
+    const double Ih = p.intensity[static_cast<size_t>(k)];
+    out.residuals[k] = d[0] - ft.b - alpha * (Ih - fh.b);
+    const Vec4d z(d[1], d[2], -alpha * (Ih - fh.b), 1.0);
+    out.J_host.row(k) = (ol.Mh * z).transpose();
+    out.J_target.row(k) = (ol.Mt * z).transpose();
+    out.J_idepth[k] = ol.md.dot(z);
+  }
+  return out;
+}
+
 BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const PinholeCamera& cam,
                                     const BundleAdjustmentOptions& o) {
   BundleAdjustmentReport rep;

@@ -42,6 +42,26 @@ struct BundleAdjustmentReport {
   int outliers_removed = 0;
 };
 
+/// Residuals of one observation (a point of `host` seen in `target`) and their Jacobians, as the
+/// BA linearises them (for tests). Rows are the pattern pixels; columns of J_host / J_target are
+/// the frame's 6 pose parameters (left perturbation of T_cam_world, T_cw <- SE3::exp(delta) * T_cw,
+/// [rho, omega]) then its affine a and b (additive). The geometric part of row k is the image
+/// gradient at pattern pixel k through the projection Jacobian of the point centre (the pattern
+/// moves rigidly with the centre). valid is false when the point leaves the target image.
+struct ObservationJacobian {
+  bool valid = false;
+  double residuals[kPatternSize] = {};
+  double energy = 0;  ///< the BA's (Huber, gradient-weighted) energy of the observation
+  double sum_sq = 0;  ///< sum of squared residuals, as the BA computes it
+  Eigen::Matrix<double, kPatternSize, 8> J_host = Eigen::Matrix<double, kPatternSize, 8>::Zero();
+  Eigen::Matrix<double, kPatternSize, 8> J_target = Eigen::Matrix<double, kPatternSize, 8>::Zero();
+  Eigen::Matrix<double, kPatternSize, 1> J_idepth = Eigen::Matrix<double, kPatternSize, 1>::Zero();
+};
+
+/// The BA's linearisation of one observation at the keyframes' current poses and light.
+ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host, const Keyframe& target,
+                                        const PinholeCamera& cam, const BundleAdjustmentOptions& options);
+
 /// Optimises the keyframes in `window` (those with fixed == true keep their pose and light) and
 /// the points they host. Every keyframe in `window` serves as a target for every point.
 BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const PinholeCamera& cam,
