@@ -1,3 +1,5 @@
+// Hot rendering loops: compiled with -O3 (results are identical: no fast-math).
+#pragma GCC optimize("O3")
 #include "dsmloop/synth/renderer.h"
 
 #include <tbb/parallel_for.h>
