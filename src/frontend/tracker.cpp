@@ -195,7 +195,10 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
   res.T_cur_ref = T;
   res.a = a;
   res.b = b;
-  res.ok = res.rmse < options_.lost_rmse && res.inlier_ratio >= options_.min_inlier_ratio && T.isFinite();
+  // A brightness change beyond max_affine_a (log gain) is not believed: a flat or blank image
+  // can be 'matched' by driving the gain to zero.
+  res.ok = res.rmse < options_.lost_rmse && res.inlier_ratio >= options_.min_inlier_ratio && T.isFinite() &&
+           std::abs(a) < options_.max_affine_a;
   // Optical flow measures for the keyframe decision (level 0).
   const PinholeCamera& c = cams_[0];
   const Eigen::Matrix3d R = T.rotation();

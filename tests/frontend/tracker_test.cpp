@@ -163,13 +163,9 @@ TEST(Tracker, TooFewPointsIsNotOk) {
   EXPECT_FALSE(tracker.track(cur, SE3(), 0, 0).ok);  // < 20 points
 }
 
-// KNOWN DEFECT (reported, not fixed: it is the lead's algorithm): on a uniform image the affine
-// parameters absorb everything (a -> -17, exp(a) ~ 3e-8, b = 128), the RMSE drops to 0 and
-// track() returns ok == true. There is no bound on |a| in the lost test of Tracker::track
-// (src/frontend/tracker.cpp, the `res.ok = ...` line), and the affine prior is not part of the
-// energy used to accept a step, so affine_prior > 0 does not prevent it either (a ~ -3 with 1.0).
-// Enable once the tracker rejects degenerate affine solutions.
-TEST(Tracker, DISABLED_FlatImageIsNotOk) {
+// On a uniform image the affine parameters could absorb everything (a -> -17, b = 128, RMSE 0);
+// the tracker must call that lost (bound on |a|, TrackerOptions::max_affine_a).
+TEST(Tracker, FlatImageIsNotOk) {
   const Reference& ref = reference();
   Tracker tracker(odo_test::camera(), TrackerOptions{});
   tracker.setReference(&ref.pyr, ref.points);

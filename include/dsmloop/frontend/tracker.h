@@ -20,12 +20,13 @@ struct TrackerOptions {
   double min_inlier_ratio = 0.3;  ///< ... or when fewer inliers than this share remain
   int max_points = 6000;          ///< reference points used (evenly subsampled above this)
   double affine_prior = 0.0;      ///< weight of the prior pulling (a, b) to zero (0 = none)
+  double max_affine_a = 1.0;      ///< |relative log gain| above this counts as lost
 
   template <class V>
   void visit(V& v) {
     v("levels", levels); v("max_iterations", max_iterations); v("huber_px", huber_px);
     v("cutoff", cutoff); v("lost_rmse", lost_rmse); v("min_inlier_ratio", min_inlier_ratio);
-    v("max_points", max_points); v("affine_prior", affine_prior);
+    v("max_points", max_points); v("affine_prior", affine_prior); v("max_affine_a", max_affine_a);
   }
   void check() const {
     requireOption(levels >= 1 && levels <= 8, "tracker.levels", "must be in [1, 8]");
@@ -36,6 +37,7 @@ struct TrackerOptions {
     requireOption(min_inlier_ratio >= 0 && min_inlier_ratio <= 1, "tracker.min_inlier_ratio", "must be in [0, 1]");
     requireOption(max_points >= 50, "tracker.max_points", "must be >= 50");
     requireOption(affine_prior >= 0, "tracker.affine_prior", "must be >= 0");
+    requireOption(max_affine_a > 0, "tracker.max_affine_a", "must be > 0");
   }
 };
 
