@@ -59,14 +59,15 @@ int main(int argc, char** argv) {
     for (size_t k = 0; k < s.size(); ++k) checksum += cv::mean(s.renderFrame(k).image)[0];
     const double render_s = tr.elapsedMs() / 1000;
     const double cpu_ms = 1000.0 * static_cast<double>(std::clock() - c0) / CLOCKS_PER_SEC / frames;
-    // Rendering + PNG encoding (in memory, level 1), frames in parallel chunks as renderDataset does.
+    // Rendering + PNG encoding (in memory, as renderDataset does), frames in parallel chunks of 8.
     Timer tp;
     std::vector<size_t> bytes(s.size());
     for (size_t first = 0; first < s.size(); first += 8) {
       const size_t last = std::min(s.size(), first + 8);
       tbb::parallel_for(first, last, [&](size_t k) {
         std::vector<uint8_t> buf;
-        cv::imencode(".png", s.renderFrame(k).image, buf, {cv::IMWRITE_PNG_COMPRESSION, 1});
+        cv::imencode(".png", s.renderFrame(k).image, buf,
+                     {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY});
         bytes[k] = buf.size();
       });
     }
