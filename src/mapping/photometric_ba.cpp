@@ -298,7 +298,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
       g[8 * vf + 7] += o.affine_prior_b * st[static_cast<size_t>(f)].b;
     }
     bool accepted = false;
-    for (int attempt = 0; attempt < 3 && !accepted; ++attempt) {
+    for (int attempt = 0; attempt < 5 && !accepted; ++attempt) {
       // Schur complement of the depths (per chunk, summed in order).
       std::vector<Eigen::MatrixXd> Sc(nchunks, Eigen::MatrixXd::Zero(N, N));
       std::vector<Eigen::VectorXd> sc(nchunks, Eigen::VectorXd::Zero(N));
@@ -352,7 +352,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
         lambda = std::max(lambda * 0.5, 1e-7);
         if (rel < 1e-4) it = o.iterations;  // converged
       } else {
-        lambda *= 8;
+        lambda *= 4;
       }
     }
     rep.iterations = std::min(it + 1, o.iterations);
