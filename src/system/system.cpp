@@ -534,7 +534,8 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     if (mapper_busy_) {
       // The mapper is still on the last keyframe. Usually tracking goes on against the current
       // reference and asks again next frame; when the view has moved on too far, it waits.
-      if (score < ko.urgent_score) return;
+      // Urgent: the view moved far (score) or the reference's points are leaving it (inliers).
+      if (score < ko.urgent_score && best.inlier_ratio >= ko.urgent_inlier_ratio) return;
       Timer tw;
       job_cv_.wait(lock, [this] { return !mapper_busy_; });
       timings_.add("wait_mapper", tw.elapsedMs());

@@ -31,17 +31,21 @@ struct KeyframeOptions {
   double affine_weight = 2.0;           ///< weight of |relative a|
   double rmse_growth = 2.0;             ///< new keyframe when the RMSE exceeds this x the first one
   double max_interval_s = 2.0;          ///< new keyframe at least this often
-  double urgent_score = 8.0;             ///< with a busy mapper, tracking waits for it above this score
+  double urgent_score = 2.0;            ///< with a busy mapper, tracking waits for it above this score
+  double urgent_inlier_ratio = 0.7;     ///< ... or when the tracking inlier share falls below this
 
   template <class V>
   void visit(V& v) {
     v("flow_t_weight", flow_t_weight); v("flow_rt_weight", flow_rt_weight); v("affine_weight", affine_weight);
     v("rmse_growth", rmse_growth); v("max_interval_s", max_interval_s); v("urgent_score", urgent_score);
+    v("urgent_inlier_ratio", urgent_inlier_ratio);
   }
   void check() const {
     requireOption(flow_t_weight >= 0 && flow_rt_weight >= 0 && affine_weight >= 0, "keyframe weights", "must be >= 0");
     requireOption(rmse_growth > 1, "keyframe.rmse_growth", "must be > 1");
     requireOption(max_interval_s > 0, "keyframe.max_interval_s", "must be > 0");
+    requireOption(urgent_score > 0, "keyframe.urgent_score", "must be > 0");
+    requireOption(urgent_inlier_ratio >= 0 && urgent_inlier_ratio <= 1, "keyframe.urgent_inlier_ratio", "must be in [0, 1]");
   }
 };
 
