@@ -194,7 +194,7 @@ cv::Mat makeWall(int n, Rng& rng) {
   cv::GaussianBlur(stains, stains, cv::Size(0, 0), 3.0, 3.0, cv::BORDER_REFLECT);
   img += stains;
   // Framed pictures, notices, switches: sharp structure at a few places.
-  const int frames = rng.integer(3, 6);
+  const int frames = rng.integer(5, 9);
   const cv::Mat picture_noise = fractalNoise(n, n / 8, 0.8, rng);
   for (int i = 0; i < frames; ++i) {
     const int w = rng.integer(n / 14, n / 5), h = rng.integer(n / 14, n / 5);
@@ -213,7 +213,7 @@ cv::Mat makeWall(int n, Rng& rng) {
       addShapes(sub, 10 + inner.area() / 2000, 3, std::max(4.0, inner.width / 2.5), 0.05, 0.95, rng, nullptr);
     }
   }
-  for (int i = 0; i < 8; ++i) {  // switches, sockets, small marks
+  for (int i = 0; i < 30; ++i) {  // switches, sockets, small marks
     const int s = rng.integer(6, 18);
     const int x = rng.integer(0, n - s), y = rng.integer(0, n - s);
     cv::rectangle(img, cv::Rect(x, y, s, s + rng.integer(0, s)), cv::Scalar(rng.uniform(0.1, 0.95)), cv::FILLED);
@@ -280,7 +280,7 @@ cv::Mat makeWood(int n, Rng& rng) {
       out[x] = static_cast<float>(edge ? 0.12 : pv[static_cast<size_t>(p)] + 0.1 * gr[x] + 0.03 * fn[x]);
     }
   }
-  addShapes(img, 12, 3, n / 20.0, 0.1, 0.5, rng);  // knots
+  addShapes(img, 40, 3, n / 20.0, 0.1, 0.5, rng);  // knots, scratches
   clamp01(img);
   return img;
 }
