@@ -75,33 +75,41 @@ void randomMapping(Quad& q, double texel_m, int tex_size, Rng& rng) {
 }
 }  // namespace
 
+namespace {
+/// The 6 faces of the box [lo, hi] (outward normals), bottom last.
+std::vector<Quad> boxFaces(const Vec3& lo, const Vec3& hi) {
+  const double dx = hi.x() - lo.x(), dy = hi.y() - lo.y(), dz = hi.z() - lo.z();
+  const Vec3 o[6] = {Vec3(hi.x(), lo.y(), lo.z()), Vec3(lo.x(), hi.y(), lo.z()), Vec3(hi.x(), hi.y(), lo.z()),
+                     Vec3(lo.x(), lo.y(), lo.z()), Vec3(lo.x(), lo.y(), hi.z()), Vec3(lo.x(), hi.y(), lo.z())};
+  const Vec3 u[6] = {Vec3(0, dy, 0), Vec3(0, -dy, 0), Vec3(-dx, 0, 0), Vec3(dx, 0, 0), Vec3(dx, 0, 0), Vec3(dx, 0, 0)};
+  const Vec3 v[6] = {Vec3(0, 0, dz), Vec3(0, 0, dz), Vec3(0, 0, dz), Vec3(0, 0, dz), Vec3(0, dy, 0), Vec3(0, -dy, 0)};
+  std::vector<Quad> faces(6);
+  for (int f = 0; f < 6; ++f) {
+    faces[static_cast<size_t>(f)].origin = o[f];
+    faces[static_cast<size_t>(f)].edge_u = u[f];
+    faces[static_cast<size_t>(f)].edge_v = v[f];
+  }
+  return faces;
+}
+}  // namespace
+
 int Scene::addBox(const Vec3& lo, const Vec3& hi, int texture, double texel_m, uint64_t uv_seed,
-                  bool skip_bottom, float gain, float offset) {
+                  bool skip_bottom, float gain, float offset, const Mat3& R) {
   Rng rng(uv_seed);
   const int object = newObject();
-  const double dx = hi.x() - lo.x(), dy = hi.y() - lo.y(), dz = hi.z() - lo.z();
-  struct F {
-    Vec3 o, u, v;
-  };
-  std::vector<F> faces = {
-      {Vec3(hi.x(), lo.y(), lo.z()), Vec3(0, dy, 0), Vec3(0, 0, dz)},    // +x
-      {Vec3(lo.x(), hi.y(), lo.z()), Vec3(0, -dy, 0), Vec3(0, 0, dz)},   // -x
-      {Vec3(hi.x(), hi.y(), lo.z()), Vec3(-dx, 0, 0), Vec3(0, 0, dz)},   // +y
-      {Vec3(lo.x(), lo.y(), lo.z()), Vec3(dx, 0, 0), Vec3(0, 0, dz)},    // -y
-      {Vec3(lo.x(), lo.y(), hi.z()), Vec3(dx, 0, 0), Vec3(0, dy, 0)},    // +z
-      {Vec3(lo.x(), hi.y(), lo.z()), Vec3(dx, 0, 0), Vec3(0, -dy, 0)}};  // -z
   const int tex_size = textures_.at(static_cast<size_t>(texture)).size();
+  const std::vector<Quad> faces = boxFaces(lo, hi);
   for (size_t f = 0; f < faces.size(); ++f) {
     if (f == 5 && skip_bottom) continue;
-    Quad q;
-    q.origin = faces[f].o;
-    q.edge_u = faces[f].u;
-    q.edge_v = faces[f].v;
+    Quad q = faces[f];
     q.texture = texture;
     q.albedo_gain = gain;
     q.albedo_offset = offset;
     q.object = object;
     randomMapping(q, texel_m, tex_size, rng);
+    q.origin = R * q.origin;
+    q.edge_u = R * q.edge_u;
+    q.edge_v = R * q.edge_v;
     addQuadSplit(q, kPieceM);
   }
   return object;
@@ -447,9 +455,8 @@ void buildRing(Scene& scene, const SceneOptions& o, uint64_t seed, bool aliasing
     const Mat3 R = Eigen::AngleAxisd(ang, up).toRotationMatrix();
     auto add = [&](Quad q, double split = kPieceM) { scene.addQuadSplit(rotated(q, R), split); };
     auto addBoxRot = [&](Vec3 lo, Vec3 hi, int tex, uint64_t uvs, float gain = 1.f, float off = 0.f) {
-      // Boxes are axis-aligned in the side frame; a quarter-turn keeps them axis-aligned.
-      const Vec3 a = R * lo, b = R * hi;
-      scene.addBox(a.cwiseMin(b), a.cwiseMax(b), tex, o.texel_m, uvs, true, gain, off);
+      // Built in the side frame and turned with it (textures turn too: exact repetition).
+      scene.addBox(lo, hi, tex, o.texel_m, uvs, true, gain, off, R);
     };
     for (int s = 0; s <= 3; ++s) {  // s = 0..2 straight segments, 3 = the corner
       // Identical random decisions for every segment (aliasing) or fresh ones (corridor).

@@ -134,10 +134,11 @@ class Scene {
   /// Adds a quad split into pieces of at most `max_piece_m` along each edge (continuous texture
   /// mapping; pieces make the per-tile culling of the renderer effective).
   void addQuadSplit(const Quad& q, double max_piece_m);
-  /// Axis-aligned box [lo, hi] with outward-facing faces (the bottom face is skipped when
-  /// `skip_bottom`). Texture mapping: `texel_m` metres per texel, random offsets from `uv_seed`.
+  /// Box [lo, hi] with outward-facing faces (the bottom face is skipped when `skip_bottom`),
+  /// rotated by R about the origin. Texture mapping: `texel_m` metres per texel, random offsets
+  /// from `uv_seed`.
   int addBox(const Vec3& lo, const Vec3& hi, int texture, double texel_m, uint64_t uv_seed,
-             bool skip_bottom = true, float gain = 1.0f, float offset = 0.0f);
+             bool skip_bottom = true, float gain = 1.0f, float offset = 0.0f, const Mat3& R = Mat3::Identity());
   void addLight(const PointLight& l) { lights_.push_back(l); }
   void setAmbient(double a) { ambient_ = a; }
   int newObject() { return next_object_++; }
