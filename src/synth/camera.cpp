@@ -10,6 +10,8 @@ namespace dsmloop::synth {
 void SynthCameraOptions::check() const {
   requireOption(width >= 8 && width <= 8192, "camera.width", "must be in [8, 8192]");
   requireOption(height >= 8 && height <= 8192, "camera.height", "must be in [8, 8192]");
+  requireOption(static_cast<long>(width) * height <= 4096L * 4096L, "camera.width*height",
+                "must be at most 4096 * 4096 pixels");
   requireOption(std::isfinite(fx) && fx > 0, "camera.fx", "must be > 0");
   requireOption(std::isfinite(fy) && fy > 0, "camera.fy", "must be > 0");
   requireOption(std::isfinite(cx) && std::isfinite(cy), "camera.cx/cy", "must be finite");
