@@ -19,11 +19,6 @@ struct DemoArgs {
   int seed = 1;
 };
 
-double pathLength(const dsmloop::Trajectory& t) {
-  double len = 0;
-  for (size_t i = 1; i < t.size(); ++i) len += (t.T_world_cam[i].translation() - t.T_world_cam[i - 1].translation()).norm();
-  return len;
-}
 
 const bool registered = dsmloop::app::registerCommand("demo", [](CLI::App& root, int& exit_code) {
   auto a = std::make_shared<DemoArgs>();
@@ -48,7 +43,7 @@ const bool registered = dsmloop::app::registerCommand("demo", [](CLI::App& root,
     std::fflush(stdout);
     fs::remove_all(data);
     const dsmloop::synth::SynthResult sr = dsmloop::synth::renderDataset(so, data);
-    const double len = pathLength(sr.ground_truth);
+    const double len = dsmloop::pathLength(sr.ground_truth);
     std::printf("rendered in %.1f s; path length %.2f m\n\n", sr.wall_s, len);
     std::printf("%-34s %8s %8s %10s %10s %9s\n", "configuration", "tracked", "kfs", "APE [m]", "APE/path", "frames/s");
     for (const bool corners : {true, false}) {

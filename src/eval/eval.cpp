@@ -465,4 +465,11 @@ EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOpti
   return r;
 }
 
+double pathLength(const Trajectory& traj) {
+  double len = 0;
+  for (size_t i = 1; i < traj.size(); ++i)
+    len += (traj.T_world_cam[i].translation() - traj.T_world_cam[i - 1].translation()).norm();
+  return len;
+}
+
 }  // namespace dsmloop

@@ -13,6 +13,8 @@
 #include <string>
 #include <sys/wait.h>
 
+#include "cli_runner.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -23,32 +25,16 @@ struct RunResult {
 };
 
 RunResult run(const std::string& args) {
-  const std::string cmd = std::string(DSMLOOP_BINARY) + " " + args + " 2>&1";
-  RunResult r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  const auto c = dsmloop::testing::runDsmloop(args);
+  return {c.code, c.out};
 }
 
 /// stdout alone (stderr to a file, returned in err).
 RunResult runStdout(const std::string& args, const std::string& err_file, std::string* err) {
-  const std::string cmd = std::string(DSMLOOP_BINARY) + " " + args + " 2>" + err_file;
-  RunResult r;
-  FILE* p = popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream f(err_file);
-  err->assign((std::istreambuf_iterator<char>(f)), {});
-  return r;
+  const auto c = dsmloop::testing::runDsmloop(args, false);
+  *err = c.err;
+  std::ofstream(err_file) << c.err;  // callers may read the file too
+  return {c.code, c.out};
 }
 
 std::string fmt(int i, double x, double y, double z) {

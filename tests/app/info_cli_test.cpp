@@ -13,6 +13,8 @@
 
 namespace fs = std::filesystem;
 
+#include "cli_runner.h"
+
 namespace {
 struct Result {
   int code = -1;
@@ -20,21 +22,11 @@ struct Result {
 };
 
 Result run(const std::string& args) {
-  static int counter = 0;
-  const fs::path err_file = fs::temp_directory_path() /
-                            ("dsmloop_info_cli_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + ".err");
-  const std::string cmd = std::string(DSMLOOP_BINARY) + " " + args + " 2>" + err_file.string();
+  const auto c = dsmloop::testing::runDsmloop(args, false);
   Result r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = ::pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  std::ifstream e(err_file);
-  r.err.assign(std::istreambuf_iterator<char>(e), {});
-  fs::remove(err_file);
+  r.code = c.code;
+  r.out = c.out;
+  r.err = c.err;
   return r;
 }
 

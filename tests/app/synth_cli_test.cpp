@@ -9,6 +9,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include "cli_runner.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -19,22 +21,11 @@ struct SynthRun {
 };
 
 SynthRun runSynth(const std::string& args) {
-  const std::string cmd = std::string(DSMLOOP_BINARY) + " synth " + args + " 2>&1";
-  SynthRun r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = ::pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  const auto c = dsmloop::testing::runDsmloop("synth " + args);
+  return {c.code, c.out};
 }
 
-std::string slurp(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
-}
+std::string slurp(const fs::path& p) { return dsmloop::testing::slurpFile(p); }
 
 int lines(const std::string& s) {
   int n = 0;

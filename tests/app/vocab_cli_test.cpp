@@ -14,6 +14,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "cli_runner.h"
+
 namespace {
 
 namespace fs = std::filesystem;
@@ -24,22 +26,11 @@ struct VocabCmdResult {
 };
 
 VocabCmdResult runVocabCmd(const std::string& args) {
-  const std::string cmd = std::string(DSMLOOP_BINARY) + " " + args + " 2>&1";
-  VocabCmdResult r;
-  FILE* p = ::popen(cmd.c_str(), "r");
-  if (!p) return r;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = std::fread(buf.data(), 1, buf.size(), p)) > 0) r.out.append(buf.data(), n);
-  const int status = ::pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
+  const auto c = dsmloop::testing::runDsmloop(args);
+  return {c.code, c.out};
 }
 
-std::string slurpFile(const fs::path& p) {
-  std::ifstream f(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(f), std::istreambuf_iterator<char>()};
-}
+std::string slurpFile(const fs::path& p) { return dsmloop::testing::slurpFile(p); }
 
 class VocabCli : public ::testing::Test {
  protected:

@@ -28,11 +28,6 @@ std::string readFile(const std::string& path) {
   return ss.str();
 }
 
-double pathLength(const Trajectory& t) {
-  double len = 0;
-  for (size_t i = 1; i < t.size(); ++i) len += (t.T_world_cam[i].translation() - t.T_world_cam[i - 1].translation()).norm();
-  return len;
-}
 
 class Pipeline : public ::testing::Test {
  protected:

@@ -146,4 +146,7 @@ struct EvalResult {
 /// options.check(). RPE without any pair leaves r.rpe empty (stats.count == 0) with a title saying so.
 EvalResult evaluate(const Trajectory& ref, const Trajectory& est, const EvalOptions& options, bool with_rpe = true);
 
+/// Length of the path through the positions, in metres (sum of the steps between poses).
+double pathLength(const Trajectory& traj);
+
 }  // namespace dsmloop
