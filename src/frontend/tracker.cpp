@@ -130,8 +130,7 @@ double Tracker::coarseCost(const ImagePyramid& cur, const SE3& T_cur_ref, double
   const int level = static_cast<int>(levels_.size()) - 1;
   int n_in = 0, n_tot = 0;
   double ssq = 0;
-  const double scale = 1.0;
-  evaluate(cur, level, T_cur_ref, a, b, options_.huber_px, options_.cutoff * scale, nullptr, nullptr, &n_in, &n_tot, &ssq);
+  evaluate(cur, level, T_cur_ref, a, b, options_.huber_px, options_.cutoff, nullptr, nullptr, &n_in, &n_tot, &ssq);
   if (n_tot == 0) return 1e9;
   // Penalise lost points with the cutoff so that hypotheses that see less are not preferred.
   return std::sqrt((ssq + (n_tot - n_in) * options_.cutoff * options_.cutoff) / n_tot);

@@ -177,7 +177,7 @@ std::vector<Keyframe*> System::covisible(const Keyframe& newest, const std::vect
   return out;
 }
 
-Keyframe& System::createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
+Keyframe& System::createKeyframe(ImagePyramid pyr, size_t index, int64_t t_ns, double exposure,
                                  const SE3& T_world_cam, const AffineLight& light) {
   auto kf = std::make_unique<Keyframe>();
   kf->id = static_cast<int>(map_.size());
@@ -190,7 +190,6 @@ Keyframe& System::createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t 
   kf->segment = segment_;
   std::lock_guard<std::mutex> lock(map_.mutex());
   Keyframe& ref = map_.addKeyframe(std::move(kf));
-  (void)image;
   return ref;
 }
 
@@ -362,10 +361,10 @@ bool System::bootstrap(const InitResult& init) {
   const Pending& first = pending_.front();
   const Pending& cur = pending_.back();
   const SE3 T_world_first = anchor_T_world_cam_.value_or(SE3());
-  Keyframe& kf0 = createKeyframe(ImagePyramid(first.image, options_.tracker.levels), first.image, first.index, first.t_ns,
+  Keyframe& kf0 = createKeyframe(ImagePyramid(first.image, options_.tracker.levels), first.index, first.t_ns,
                                  first.exposure, T_world_first, AffineLight());
   selectCandidates(kf0, first.image);
-  Keyframe& kf1 = createKeyframe(ImagePyramid(cur.image, options_.tracker.levels), cur.image, cur.index, cur.t_ns,
+  Keyframe& kf1 = createKeyframe(ImagePyramid(cur.image, options_.tracker.levels), cur.index, cur.t_ns,
                                  cur.exposure, T_world_first * init.T_cur_first.inverse(), AffineLight());
   // Depth of the first keyframe's candidates by epipolar search in the current frame.
   const float id_lo = static_cast<float>(1.0 / (init.max_depth * 3.0));
@@ -432,7 +431,6 @@ bool System::bootstrap(const InitResult& init) {
   pending_.clear();
   T_last_ref_ = SE3();
   T_prev_ref_ = SE3::exp((kf0.T_world_cam.inverse() * kf1.T_world_cam).log() / n_steps);
-  have_motion_ = false;
   last_a_ = last_b_ = 0;
   return true;
 }
@@ -516,7 +514,6 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   ++stats_.frames_tracked;
   T_prev_ref_ = T_last_ref_;
   T_last_ref_ = best.T_cur_ref;
-  have_motion_ = true;
   last_a_ = best.a;
   last_b_ = best.b;
 
@@ -566,7 +563,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
 
 void System::mapKeyframe(KeyframeJob job) {
   Timer tk;
-  Keyframe& kf = createKeyframe(std::move(job.pyr), job.image, job.index, job.t_ns, job.exposure, job.T_world_cam, job.light);
+  Keyframe& kf = createKeyframe(std::move(job.pyr), job.index, job.t_ns, job.exposure, job.T_world_cam, job.light);
   traceAndActivate(kf);
   optimiseWindow();
   selectCandidates(kf, job.image);

@@ -157,7 +157,7 @@ class System {
   TrackResult trackWithHypotheses(const ImagePyramid& pyr);
   bool bootstrap(const InitResult& init);
   void track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
-  Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
+  Keyframe& createKeyframe(ImagePyramid pyr, size_t index, int64_t t_ns, double exposure,
                            const SE3& T_world_cam, const AffineLight& light);
   void selectCandidates(Keyframe& kf, const cv::Mat& image);
   void traceAndActivate(Keyframe& target);
@@ -190,7 +190,6 @@ class System {
   std::optional<ReferenceUpdate> published_;
   double first_rmse_ = 0;
   SE3 T_last_ref_, T_prev_ref_;  ///< last two frames relative to the reference keyframe
-  bool have_motion_ = false;
   double last_a_ = 0, last_b_ = 0;
   std::optional<SE3> anchor_T_world_cam_;  ///< where a new segment starts (last good pose)
   int cell_size_ = 0;
