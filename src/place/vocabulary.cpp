@@ -251,19 +251,26 @@ Vocabulary Vocabulary::train(const std::vector<std::vector<OrbDescriptor>>& imag
   return voc;
 }
 
+namespace {
+/// The child of node `cur` nearest to `d` in Hamming distance (the first on ties).
+inline uint32_t closestChild(const Vocabulary::Node* nodes, uint32_t cur, const OrbDescriptor& d) {
+  const uint32_t b = nodes[cur].first_child, e = b + nodes[cur].children;
+  uint32_t best = b;
+  int bestd = hammingDistance(d, nodes[b].descriptor);
+  for (uint32_t c = b + 1; c < e; ++c) {
+    const int dc = hammingDistance(d, nodes[c].descriptor);
+    if (dc < bestd) { bestd = dc; best = c; }
+  }
+  return best;
+}
+}  // namespace
+
 WordId Vocabulary::transform(const OrbDescriptor& d) const {
   if (nodes_.empty()) throw std::logic_error("Vocabulary::transform on an empty vocabulary");
   const Node* nodes = nodes_.data();
   uint32_t cur = 0;
   while (nodes[cur].children) {
-    const uint32_t b = nodes[cur].first_child, e = b + nodes[cur].children;
-    uint32_t best = b;
-    int bestd = hammingDistance(d, nodes[b].descriptor);
-    for (uint32_t c = b + 1; c < e; ++c) {
-      const int dc = hammingDistance(d, nodes[c].descriptor);
-      if (dc < bestd) { bestd = dc; best = c; }
-    }
-    cur = best;
+    cur = closestChild(nodes, cur, d);
   }
   return static_cast<WordId>(nodes[cur].word);
 }
@@ -283,14 +290,7 @@ void Vocabulary::transform(const std::vector<OrbDescriptor>& descriptors, BowVec
     const OrbDescriptor& d = descriptors[i];
     uint32_t cur = 0, at_depth = 0;
     while (nodes[cur].children) {
-      const uint32_t b = nodes[cur].first_child, e = b + nodes[cur].children;
-      uint32_t best = b;
-      int bestd = hammingDistance(d, nodes[b].descriptor);
-      for (uint32_t c = b + 1; c < e; ++c) {
-        const int dc = hammingDistance(d, nodes[c].descriptor);
-        if (dc < bestd) { bestd = dc; best = c; }
-      }
-      cur = best;
+      cur = closestChild(nodes, cur, d);
       if (nodes[cur].depth <= fdepth) at_depth = cur;
     }
     const WordId w = static_cast<WordId>(nodes[cur].word);
