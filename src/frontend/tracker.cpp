@@ -208,8 +208,11 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
     const Vec3 ray = p.ray.cast<double>();
     const Vec3 pt_t = ray + t * p.idepth;
     const Vec3 pt_rt = R * ray + t * p.idepth;
-    if (pt_t.z() <= 0 || pt_rt.z() <= 0) continue;
+    if (pt_t.z() <= 1e-6 || pt_rt.z() <= 1e-6) continue;
     const Vec2 ut = c.project(pt_t), urt = c.project(pt_rt);
+    // As DSO: only points that stay in the image count (a point that leaves it, or one close to
+    // the camera plane, would dominate the RMS with an arbitrarily large shift).
+    if (!c.inImage(ut, 2) || !c.inImage(urt, 2)) continue;
     sum_t += (ut - Vec2(p.u, p.v)).squaredNorm();
     sum_rt += (urt - Vec2(p.u, p.v)).squaredNorm();
     ++n;

@@ -108,6 +108,24 @@ bool evalObs(const MapPoint& p, const Keyframe& host, const Keyframe& target, co
   return true;
 }
 
+// Starts loading the target image rows an observation will sample (rows v-2..v+3 of the DSO
+// pattern with its bilinear neighbours). Sampling the targets is latency-bound: the loads of the
+// next point are issued while the current one is computed.
+inline void prefetchObs(const MapPoint& p, const Keyframe& target, const PairPose& pp, const PinholeCamera& cam) {
+  const Vec3 pt = pp.R * cam.unproject(Vec2(p.u, p.v)) + pp.t * static_cast<double>(p.idepth);
+  if (pt.z() <= 1e-6) return;
+  const double u = cam.fx * pt.x() / pt.z() + cam.cx, v = cam.fy * pt.y() / pt.z() + cam.cy;
+  const PyramidLevel& L = target.pyramid.level(0);
+  if (!(u > 3 && v > 3 && u < L.width - 4 && v < L.height - 4)) return;
+  const Eigen::Vector3f* base = L.data();
+  const int iu = static_cast<int>(u), iv = static_cast<int>(v);
+  for (int r = -2; r <= 3; ++r) {
+    const Eigen::Vector3f* row = base + static_cast<size_t>(iv + r) * L.width;
+    __builtin_prefetch(row + iu - 2);
+    __builtin_prefetch(row + iu + 3);
+  }
+}
+
 struct PRef {
   int host;
   MapPoint* p;
@@ -165,19 +183,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   for (int i = 0; i < nf; ++i)
     if (!W(i).fixed) var[static_cast<size_t>(i)] = nv++;
   if (nv == 0) return rep;
-
-  // Relative poses target <- host for every pair, recomputed when the states change.
-  auto pairTable = [nf](const std::vector<FrameState>& S) {
-    std::vector<PairPose> tab(static_cast<size_t>(nf * nf));
-    for (int h = 0; h < nf; ++h)
-      for (int t = 0; t < nf; ++t) {
-        const SE3 T_th = S[static_cast<size_t>(t)].T_cw * S[static_cast<size_t>(h)].T_cw.inverse();
-        tab[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
-      }
-    return tab;
-  };
-  std::vector<PairPose> pair_cur = pairTable(st);
-  auto PP = [&](const std::vector<FrameState>&, int h, int t) -> const PairPose& { return pair_cur[static_cast<size_t>(t * nf + h)]; };
+  const int N = 8 * nv;
 
   std::vector<PRef> pts;
   for (int h = 0; h < nf; ++h)
@@ -186,82 +192,79 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   rep.points = static_cast<int>(pts.size());
   const size_t np = pts.size();
   const size_t nchunks = (np + kChunk - 1) / kChunk;
-  // Observation mask per point and target (outliers dropped once, at the start).
+  std::vector<float> idepth(np);
+  for (size_t i = 0; i < np; ++i) idepth[i] = pts[i].p->idepth;
+  // Observation mask per point and target: decided once, at the initial state (observations
+  // with a large residual there are outliers for the whole call).
   std::vector<std::vector<char>> active(np, std::vector<char>(static_cast<size_t>(nf), 0));
-  tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
-    ObsLin ol;
-    for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
-      int good = 0;
-      for (int t = 0; t < nf; ++t) {
-        if (t == pts[i].host) continue;
-        if (evalObs(*pts[i].p, W(pts[i].host), W(t), st[static_cast<size_t>(pts[i].host)], st[static_cast<size_t>(t)], PP(st, pts[i].host, t), cam, o, false, &ol) &&
-            std::sqrt(ol.sum_sq / ol.n) <= o.outlier_rms) {
-          active[i][static_cast<size_t>(t)] = 1;
-          ++good;
-        }
-      }
-      pts[i].p->observations = good;
-    }
-  });
 
-  auto totalEnergy = [&](const std::vector<FrameState>& S, const std::vector<float>* idepths, double* rms, int* nres) {
-    const std::vector<PairPose> pair_s = pairTable(S);
-    auto PPS = [&](int h, int t) -> const PairPose& { return pair_s[static_cast<size_t>(t * nf + h)]; };
-    std::vector<double> E(nchunks, 0.0), SQ(nchunks, 0.0);
-    std::vector<int> N(nchunks, 0);
-    tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
-      ObsLin ol;
-      for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
-        MapPoint p = *pts[i].p;
-        if (idepths) p.idepth = (*idepths)[i];
-        for (int t = 0; t < nf; ++t) {
-          if (!active[i][static_cast<size_t>(t)]) continue;
-          if (!evalObs(p, W(pts[i].host), W(t), S[static_cast<size_t>(pts[i].host)], S[static_cast<size_t>(t)], PPS(pts[i].host, t), cam, o, false, &ol)) {
-            E[c] += o.outlier_rms * o.outlier_rms * kPatternSize;  // left the image: a constant penalty
-            continue;
-          }
-          E[c] += ol.energy;
-          SQ[c] += ol.sum_sq;
-          N[c] += ol.n;
-        }
-      }
-    });
-    double e = 0, sq = 0;
+  // One pass over all observations at a state gives everything an LM step needs: the energy,
+  // the frame system (per chunk), the depth terms per point, and each point's agreement counts
+  // for the outlier decision. The memory traffic of sampling the target images dominates the
+  // cost, so the energy of a trial step and the linearisation for the next are one pass.
+  struct Pass {
+    double energy = 0, sum_sq = 0;
     int n = 0;
-    for (size_t c = 0; c < nchunks; ++c) { e += E[c]; sq += SQ[c]; n += N[c]; }
-    if (rms) *rms = n ? std::sqrt(sq / n) : 0.0;
-    if (nres) *nres = n;
-    for (int f = 0; f < nf; ++f)
-      e += o.affine_prior_a * S[static_cast<size_t>(f)].a * S[static_cast<size_t>(f)].a + o.affine_prior_b * S[static_cast<size_t>(f)].b * S[static_cast<size_t>(f)].b;
-    return e;
+    std::vector<Eigen::MatrixXd> Hc;
+    std::vector<Eigen::VectorXd> gc;
+    std::vector<PointLin> plin;
+    std::vector<int> good, seen;
   };
-
-  double rms0 = 0;
-  double E = totalEnergy(st, nullptr, &rms0, &rep.residuals);
-  rep.initial_rms = rms0;
-  rep.final_rms = rms0;
-  double lambda = 1e-4;
-  const int N = 8 * nv;
-  std::vector<PointLin> plin(np);
-  for (int it = 0; it < o.iterations; ++it) {
-    // Linearise: per chunk a frame system, then summed in chunk order.
-    std::vector<Eigen::MatrixXd> Hc(nchunks, Eigen::MatrixXd::Zero(N, N));
-    std::vector<Eigen::VectorXd> gc(nchunks, Eigen::VectorXd::Zero(N));
+  auto evaluate = [&](const std::vector<FrameState>& S, const std::vector<float>& ids, bool set_mask, Pass& P) {
+    std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
+    for (int h = 0; h < nf; ++h)
+      for (int t = 0; t < nf; ++t) {
+        const SE3 T_th = S[static_cast<size_t>(t)].T_cw * S[static_cast<size_t>(h)].T_cw.inverse();
+        pair[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
+      }
+    P.Hc.assign(nchunks, Eigen::MatrixXd::Zero(N, N));
+    P.gc.assign(nchunks, Eigen::VectorXd::Zero(N));
+    P.plin.assign(np, PointLin());
+    P.good.assign(np, 0);
+    P.seen.assign(np, 0);
+    std::vector<double> Ec(nchunks, 0.0), SQc(nchunks, 0.0);
+    std::vector<int> Nc(nchunks, 0);
     tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
       ObsLin ol;
-      Eigen::MatrixXd& H = Hc[c];
-      Eigen::VectorXd& g = gc[c];
+      Eigen::MatrixXd& H = P.Hc[c];
+      Eigen::VectorXd& g = P.gc[c];
       for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
         const int h = pts[i].host;
         const int vh = var[static_cast<size_t>(h)];
-        PointLin& pl = plin[i];
-        pl.Hdd = 0;
-        pl.bd = 0;
-        pl.Hfd.clear();
+        MapPoint p = *pts[i].p;
+        p.idepth = ids[i];
+        if (i + 1 < np) {
+          MapPoint q = *pts[i + 1].p;
+          q.idepth = ids[i + 1];
+          const int hq = pts[i + 1].host;
+          for (int t = 0; t < nf; ++t)
+            if (t != hq && (set_mask || active[i + 1][static_cast<size_t>(t)])) prefetchObs(q, W(t), pair[static_cast<size_t>(t * nf + hq)], cam);
+        }
+        PointLin& pl = P.plin[i];
         Vec8 Jhd_sum = Vec8::Zero();
         for (int t = 0; t < nf; ++t) {
-          if (!active[i][static_cast<size_t>(t)]) continue;
-          if (!evalObs(*pts[i].p, W(h), W(t), st[static_cast<size_t>(h)], st[static_cast<size_t>(t)], PP(st, h, t), cam, o, true, &ol)) continue;
+          if (t == h) continue;
+          char& act = active[i][static_cast<size_t>(t)];
+          if (!set_mask && !act) {
+            // Not part of the problem, but counted for the outlier decision.
+            if (evalObs(p, W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)], cam, o, false, &ol)) {
+              ++P.seen[i];
+              if (std::sqrt(ol.sum_sq / ol.n) <= o.outlier_rms) ++P.good[i];
+            }
+            continue;
+          }
+          if (!evalObs(p, W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)], cam, o, true, &ol)) {
+            if (act) Ec[c] += o.outlier_rms * o.outlier_rms * kPatternSize;  // left the image: a constant penalty
+            continue;
+          }
+          ++P.seen[i];
+          const bool ok = std::sqrt(ol.sum_sq / ol.n) <= o.outlier_rms;
+          if (ok) ++P.good[i];
+          if (set_mask) act = ok ? 1 : 0;
+          if (!act) continue;
+          Ec[c] += ol.energy;
+          SQc[c] += ol.sum_sq;
+          Nc[c] += ol.n;
           const int vt = var[static_cast<size_t>(t)];
           const Eigen::Matrix<double, 4, 8> ZMt_ = ol.Z * ol.Mt.transpose();
           const Vec4d Zmd = ol.Z * ol.md;
@@ -286,9 +289,27 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
         if (vh >= 0) pl.Hfd.push_back({vh, Jhd_sum});
       }
     });
+    ++rep.passes;
+    P.energy = 0;
+    P.sum_sq = 0;
+    P.n = 0;
+    for (size_t c = 0; c < nchunks; ++c) { P.energy += Ec[c]; P.sum_sq += SQc[c]; P.n += Nc[c]; }
+    for (int f = 0; f < nf; ++f)
+      P.energy += o.affine_prior_a * S[static_cast<size_t>(f)].a * S[static_cast<size_t>(f)].a +
+                  o.affine_prior_b * S[static_cast<size_t>(f)].b * S[static_cast<size_t>(f)].b;
+  };
+  auto rmsOf = [](const Pass& P) { return P.n ? std::sqrt(P.sum_sq / P.n) : 0.0; };
+
+  Pass cur;
+  evaluate(st, idepth, true, cur);
+  rep.residuals = cur.n;
+  rep.initial_rms = rmsOf(cur);
+  rep.final_rms = rep.initial_rms;
+  double lambda = 1e-4;
+  for (int it = 0; it < o.iterations; ++it) {
     Eigen::MatrixXd H = Eigen::MatrixXd::Zero(N, N);
     Eigen::VectorXd g = Eigen::VectorXd::Zero(N);
-    for (size_t c = 0; c < nchunks; ++c) { H += Hc[c]; g += gc[c]; }
+    for (size_t c = 0; c < nchunks; ++c) { H += cur.Hc[c]; g += cur.gc[c]; }
     for (int f = 0; f < nf; ++f) {
       const int vf = var[static_cast<size_t>(f)];
       if (vf < 0) continue;
@@ -298,13 +319,16 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
       g[8 * vf + 7] += o.affine_prior_b * st[static_cast<size_t>(f)].b;
     }
     bool accepted = false;
-    for (int attempt = 0; attempt < 5 && !accepted; ++attempt) {
+    // Damping retries: several on the first iteration; later a rejected step means the window is
+    // converged as far as this linearisation can take it.
+    const int attempts = it == 0 ? 5 : o.later_attempts;
+    for (int attempt = 0; attempt < attempts && !accepted; ++attempt) {
       // Schur complement of the depths (per chunk, summed in order).
       std::vector<Eigen::MatrixXd> Sc(nchunks, Eigen::MatrixXd::Zero(N, N));
       std::vector<Eigen::VectorXd> sc(nchunks, Eigen::VectorXd::Zero(N));
       tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
         for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
-          const PointLin& pl = plin[i];
+          const PointLin& pl = cur.plin[i];
           if (pl.Hdd < 1e-10) continue;
           const double hd = pl.Hdd * (1.0 + lambda);
           for (const auto& [fa, va] : pl.Hfd) {
@@ -329,28 +353,27 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
       }
       std::vector<float> idn(np);
       for (size_t i = 0; i < np; ++i) {
-        const PointLin& pl = plin[i];
-        double nid = pts[i].p->idepth;
+        const PointLin& pl = cur.plin[i];
+        double nid = idepth[i];
         if (pl.Hdd >= 1e-10) {
           double s = pl.bd;
           for (const auto& [fa, va] : pl.Hfd) s += va.dot(dx.segment<8>(8 * fa));
           nid += -s / (pl.Hdd * (1.0 + lambda));
         }
-        if (!(nid > 1e-4)) nid = std::max(1e-4, 0.5 * static_cast<double>(pts[i].p->idepth));
+        if (!(nid > 1e-4)) nid = std::max(1e-4, 0.5 * static_cast<double>(idepth[i]));
         idn[i] = static_cast<float>(nid);
       }
-      double rms = 0;
-      const double E_new = totalEnergy(st_new, &idn, &rms, nullptr);
-      if (E_new < E) {
+      Pass trial;
+      evaluate(st_new, idn, false, trial);
+      if (trial.energy < cur.energy) {
         accepted = true;
-        const double rel = (E - E_new) / std::max(E, 1e-12);
-        E = E_new;
-        st = st_new;
-        pair_cur = pairTable(st);
-        for (size_t i = 0; i < np; ++i) pts[i].p->idepth = idn[i];
-        rep.final_rms = rms;
+        const double rel = (cur.energy - trial.energy) / std::max(cur.energy, 1e-12);
+        st = std::move(st_new);
+        idepth = std::move(idn);
+        cur = std::move(trial);
+        rep.final_rms = rmsOf(cur);
         lambda = std::max(lambda * 0.5, 1e-7);
-        if (rel < 1e-4) it = o.iterations;  // converged
+        if (rel < o.min_relative_decrease) it = o.iterations;  // converged
       } else {
         lambda *= 4;
       }
@@ -365,26 +388,17 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     k.light.a = st[static_cast<size_t>(f)].a;
     k.light.b = st[static_cast<size_t>(f)].b;
   }
-  // Outlier points: fewer than half of the keyframes that see them agree after optimisation.
-  std::vector<int> removed(nchunks, 0);
-  tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
-    ObsLin ol;
-    for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
-      int good = 0, seen = 0;
-      for (int t = 0; t < nf; ++t) {
-        if (t == pts[i].host) continue;
-        if (!evalObs(*pts[i].p, W(pts[i].host), W(t), st[static_cast<size_t>(pts[i].host)], st[static_cast<size_t>(t)], PP(st, pts[i].host, t), cam, o, false, &ol)) continue;
-        ++seen;
-        if (std::sqrt(ol.sum_sq / ol.n) <= o.outlier_rms) ++good;
-      }
-      pts[i].p->observations = good;
-      if (seen > 0 && good * 2 < seen) {
-        pts[i].p->outlier = true;
-        ++removed[c];
-      }
+  // Outlier points: fewer than half of the keyframes that see them agree at the final state
+  // (the counts of the last accepted pass, which was evaluated at exactly that state).
+  for (size_t i = 0; i < np; ++i) {
+    MapPoint& p = *pts[i].p;
+    p.idepth = idepth[i];
+    p.observations = cur.good[i];
+    if (cur.seen[i] > 0 && cur.good[i] * 2 < cur.seen[i]) {
+      p.outlier = true;
+      ++rep.outliers_removed;
     }
-  });
-  for (int r : removed) rep.outliers_removed += r;
+  }
   return rep;
 }
 

@@ -304,8 +304,8 @@ void System::optimiseWindow() {
     win.push_back(k);
   }
   const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba);
-  spdlog::debug("BA: {} kfs, {} points, rms {:.2f} -> {:.2f}, {} outliers", win.size(), rep.points, rep.initial_rms,
-                rep.final_rms, rep.outliers_removed);
+  spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes", win.size(),
+                rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations, rep.passes);
   // Remove outlier points from the window keyframes.
   for (Keyframe* k : win) {
     auto& ps = k->points;

@@ -32,8 +32,14 @@ class ImagePyramid {
 [[gnu::always_inline]] inline Eigen::Vector3f interpolateDI(const Eigen::Vector3f* img, float x, float y, int width) {
   const int ix = static_cast<int>(x), iy = static_cast<int>(y);
   const float dx = x - static_cast<float>(ix), dy = y - static_cast<float>(iy);
-  const Eigen::Vector3f* p = img + static_cast<size_t>(iy) * width + ix;
-  return (1.f - dy) * ((1.f - dx) * p[0] + dx * p[1]) + dy * ((1.f - dx) * p[width] + dx * p[width + 1]);
+  // Plain scalar arithmetic: GCC does not inline Eigen's expression loop for this at -O2, and
+  // this is the innermost operation of tracking, tracing and the BA.
+  const float w00 = (1.f - dx) * (1.f - dy), w10 = dx * (1.f - dy), w01 = (1.f - dx) * dy, w11 = dx * dy;
+  const float* p = img[static_cast<size_t>(iy) * width + ix].data();
+  const float* q = p + 3 * static_cast<size_t>(width);
+  return Eigen::Vector3f(w00 * p[0] + w10 * p[3] + w01 * q[0] + w11 * q[3],
+                         w00 * p[1] + w10 * p[4] + w01 * q[1] + w11 * q[4],
+                         w00 * p[2] + w10 * p[5] + w01 * q[2] + w11 * q[5]);
 }
 
 /// Bilinear interpolation of the intensity only.

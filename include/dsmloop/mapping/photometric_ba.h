@@ -18,12 +18,15 @@ struct BundleAdjustmentOptions {
   double affine_prior_a = 1e4;  ///< prior weight on a (per keyframe; large with exposure times)
   double affine_prior_b = 1.0;  ///< prior weight on b
   double gradient_weight_c = 50.0;  ///< w = c^2 / (c^2 + |grad|^2)
+  double min_relative_decrease = 1e-3;  ///< stop when a step lowers the energy by less than this share
+  int later_attempts = 2;           ///< damping retries per iteration after the first (5 on the first)
 
   template <class V>
   void visit(V& v) {
     v("iterations", iterations); v("huber_px", huber_px); v("outlier_rms", outlier_rms);
     v("affine_prior_a", affine_prior_a); v("affine_prior_b", affine_prior_b);
-    v("gradient_weight_c", gradient_weight_c);
+    v("gradient_weight_c", gradient_weight_c); v("min_relative_decrease", min_relative_decrease);
+    v("later_attempts", later_attempts);
   }
   void check() const {
     requireOption(iterations >= 1, "ba.iterations", "must be >= 1");
@@ -31,6 +34,8 @@ struct BundleAdjustmentOptions {
     requireOption(outlier_rms > 0, "ba.outlier_rms", "must be > 0");
     requireOption(affine_prior_a >= 0 && affine_prior_b >= 0, "ba.affine_prior", "must be >= 0");
     requireOption(gradient_weight_c > 0, "ba.gradient_weight_c", "must be > 0");
+    requireOption(min_relative_decrease >= 0 && min_relative_decrease < 1, "ba.min_relative_decrease", "must be in [0, 1)");
+    requireOption(later_attempts >= 1 && later_attempts <= 10, "ba.later_attempts", "must be in [1, 10]");
   }
 };
 
@@ -40,6 +45,7 @@ struct BundleAdjustmentReport {
   int residuals = 0;
   int points = 0;
   int outliers_removed = 0;
+  int passes = 0;  ///< evaluations of all observations (the cost unit)
 };
 
 /// Residuals of one observation (a point of `host` seen in `target`) and their Jacobians, as the
