@@ -58,10 +58,17 @@ EpipolarResult searchEpipolar(const CandidatePoint& c, const PinholeCamera& cam,
   // Find the farthest rho in range that still projects in front of the camera.
   double rho_hi = id_max;
   while (!projectRho(rho_hi, &b) && rho_hi > id_min + 1e-6) rho_hi = 0.5 * (rho_hi + id_min);
-  const double len = (b - a).norm();
+  double len = (b - a).norm();
   res.length_px = static_cast<float>(len);
   if (t.norm() < 1e-9) return res.status = EpipolarStatus::NoBaseline, res;
-  const int steps = std::max(2, static_cast<int>(std::ceil(std::min(len, opt.max_search_px))));
+  // The pattern only matches within about a pixel, so the line is sampled at every pixel. A
+  // longer segment than max_search_px is cut at its near end (large inverse depths are the rare
+  // ones); the point is searched again from the next keyframe.
+  if (len > opt.max_search_px) {
+    b = a + (b - a) * (opt.max_search_px / len);
+    len = opt.max_search_px;
+  }
+  const int steps = std::max(2, static_cast<int>(std::ceil(len)));
   // Sample uniformly in pixels along the segment a->b.
   float best = 1e30f, second = 1e30f;
   int best_k = -1;

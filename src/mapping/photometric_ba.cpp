@@ -249,7 +249,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
             // Not part of the problem, but counted for the outlier decision.
             if (evalObs(p, W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)], cam, o, false, &ol)) {
               ++P.seen[i];
-              if (std::sqrt(ol.sum_sq / ol.n) <= o.outlier_rms) ++P.good[i];
+              if (ol.energy <= o.outlier_rms * o.outlier_rms * ol.n) ++P.good[i];
             }
             continue;
           }
@@ -258,7 +258,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
             continue;
           }
           ++P.seen[i];
-          const bool ok = std::sqrt(ol.sum_sq / ol.n) <= o.outlier_rms;
+          const bool ok = ol.energy <= o.outlier_rms * o.outlier_rms * ol.n;
           if (ok) ++P.good[i];
           if (set_mask) act = ok ? 1 : 0;
           if (!act) continue;

@@ -1,5 +1,8 @@
 #include "dsmloop/system/system.h"
 
+#include <oneapi/tbb/blocked_range.h>
+#include <oneapi/tbb/parallel_for.h>
+#include <oneapi/tbb/task_group.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -139,15 +142,47 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
   }
 }
 
-std::vector<Keyframe*> System::window() {
-  std::vector<Keyframe*> w;
-  for (size_t i = map_.size(); i-- > 0 && static_cast<int>(w.size()) < options_.window_size;) {
-    Keyframe& k = map_.keyframe(i);
-    if (k.segment != segment_) break;
-    w.push_back(&k);
+std::vector<Keyframe*> System::window() { return window_; }
+
+void System::updateWindow(const Keyframe& newest) {
+  // DSO's rule for which keyframe leaves a full window, on the camera centres: keyframes that
+  // hardly see into the newest one leave first; otherwise the one with the smallest
+  // -sqrt(d(k, newest)) * sum_j 1 / d(k, j), which keeps the window spread out in space (a
+  // purely temporal window loses its well-triangulated keyframes when the camera turns).
+  const SE3 T_new_world = newest.T_world_cam.inverse();
+  auto centre = [](const Keyframe* k) -> Vec3 { return k->T_world_cam.translation(); };
+  auto visibleShare = [&](const Keyframe* k) {
+    const SE3 T_nk = T_new_world * k->T_world_cam;
+    int seen = 0, n = 0;
+    for (size_t j = 0; j < k->points.size(); j += 2) {
+      const MapPoint& p = k->points[j];
+      if (p.outlier) continue;
+      ++n;
+      const Vec3 X = T_nk * (cam_.unproject(Vec2(p.u, p.v)) / p.idepth);
+      if (X.z() > 1e-3 && cam_.inImage(cam_.project(X), 4)) ++seen;
+    }
+    return n ? static_cast<double>(seen) / n : 1.0;
+  };
+  const int min_frames = std::max(2, options_.window_size - 2);
+  for (size_t i = 0; i + 1 < window_.size() && static_cast<int>(window_.size()) > min_frames;) {
+    if (window_[i] != &newest && visibleShare(window_[i]) < options_.window_min_visible) {
+      window_.erase(window_.begin() + static_cast<std::ptrdiff_t>(i));
+      continue;
+    }
+    ++i;
   }
-  std::reverse(w.begin(), w.end());
-  return w;
+  while (static_cast<int>(window_.size()) > options_.window_size) {
+    double best = 1e300;
+    size_t drop = 0;
+    for (size_t i = 0; i + 1 < window_.size(); ++i) {
+      double sum = 0;
+      for (size_t j = 0; j + 1 < window_.size(); ++j)
+        if (j != i) sum += 1.0 / (1e-5 + (centre(window_[i]) - centre(window_[j])).norm());
+      const double score = -std::sqrt((centre(window_[i]) - centre(&newest)).norm()) * sum;
+      if (score < best) { best = score; drop = i; }
+    }
+    window_.erase(window_.begin() + static_cast<std::ptrdiff_t>(drop));
+  }
 }
 
 std::vector<Keyframe*> System::covisible(const Keyframe& newest, const std::vector<Keyframe*>& temporal) {
@@ -190,6 +225,8 @@ Keyframe& System::createKeyframe(ImagePyramid pyr, size_t index, int64_t t_ns, d
   kf->segment = segment_;
   std::lock_guard<std::mutex> lock(map_.mutex());
   Keyframe& ref = map_.addKeyframe(std::move(kf));
+  if (!window_.empty() && window_.back()->segment != segment_) window_.clear();
+  window_.push_back(&ref);
   return ref;
 }
 
@@ -244,15 +281,33 @@ void System::traceAndActivate(Keyframe& target) {
   // Collect activatable candidates first, then activate an even subset within the budget.
   struct Act { Keyframe* host; size_t idx; float idepth; };
   std::vector<Act> acts;
+  int status_count[5] = {0, 0, 0, 0, 0};
+  // The searches are independent: run them in parallel into a flat result list, then apply them
+  // in order (the outcome does not depend on the threads).
+  struct Job { Keyframe* host; size_t idx; SE3 T_th; float alpha, beta; };
+  std::vector<Job> jobs;
   for (Keyframe* host : win) {
     if (host == &target) continue;
     const SE3 T_th = target.T_world_cam.inverse() * host->T_world_cam;
     const float alpha = static_cast<float>(AffineLight::alpha(host->light, target.light, host->exposure, target.exposure));
     const float beta = static_cast<float>(target.light.b - alpha * host->light.b);
-    for (size_t i = 0; i < host->candidates.size(); ++i) {
+    for (size_t i = 0; i < host->candidates.size(); ++i)
+      if (!host->candidates[i].bad) jobs.push_back({host, i, T_th, alpha, beta});
+  }
+  std::vector<EpipolarResult> results(jobs.size());
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, jobs.size(), 64), [&](const tbb::blocked_range<size_t>& r) {
+    for (size_t j = r.begin(); j != r.end(); ++j) {
+      const Job& jb = jobs[j];
+      results[j] = searchEpipolar(jb.host->candidates[jb.idx], cam_, T, jb.T_th, jb.alpha, jb.beta, eo);
+    }
+  });
+  for (size_t j = 0; j < jobs.size(); ++j) {
+    {
+      Keyframe* host = jobs[j].host;
+      const size_t i = jobs[j].idx;
       CandidatePoint& c = host->candidates[i];
-      if (c.bad) continue;
-      const EpipolarResult r = searchEpipolar(c, cam_, T, T_th, alpha, beta, eo);
+      const EpipolarResult& r = results[j];
+      ++status_count[static_cast<int>(r.status)];
       if (r.status == EpipolarStatus::OutOfImage) continue;
       if (r.status != EpipolarStatus::Good) {
         if (r.status == EpipolarStatus::BadMatch && c.traced == 0 && r.length_px > 0 && r.energy > 2 * eo.max_residual) c.bad = true;
@@ -268,6 +323,8 @@ void System::traceAndActivate(Keyframe& target) {
     }
   }
   const size_t n_act = std::min(acts.size(), static_cast<size_t>(budget));
+  spdlog::debug("trace into kf {}: good {} out {} bad {} no-baseline {}; activatable {}, budget {}, activated {}", target.id,
+                status_count[0], status_count[1], status_count[3], status_count[4], acts.size(), budget, n_act);
   if (n_act > 0) {
     const double step = static_cast<double>(acts.size()) / static_cast<double>(n_act);
     for (size_t k = 0; k < n_act; ++k) {
@@ -286,8 +343,9 @@ void System::traceAndActivate(Keyframe& target) {
       c.bad = true;  // consumed
     }
   }
-  // Drop consumed candidates.
+  // Drop consumed candidates (the target's own are being selected meanwhile: not touched).
   for (Keyframe* host : win) {
+    if (host == &target) continue;
     auto& cs = host->candidates;
     cs.erase(std::remove_if(cs.begin(), cs.end(), [](const CandidatePoint& c) { return c.bad; }), cs.end());
   }
@@ -297,7 +355,7 @@ void System::traceAndActivate(Keyframe& target) {
 void System::optimiseWindow() {
   Timer t;
   std::vector<Keyframe*> win = window();
-  for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i == 0);
+  for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i == 0);  // the oldest: gauge
   const std::vector<Keyframe*> cov = covisible(*win.back(), win);
   for (Keyframe* k : cov) {
     k->fixed = true;
@@ -379,6 +437,8 @@ bool System::bootstrap(const InitResult& init) {
   if (kf0.points.size() < 100) {
     spdlog::debug("initialisation rejected: only {} points got a depth", kf0.points.size());
     // Undo: the map keeps no keyframe of a failed attempt.
+    window_.erase(std::remove_if(window_.begin(), window_.end(), [&](const Keyframe* k) { return k->id >= static_cast<int>(map_size_before); }),
+                  window_.end());
     map_.truncate(map_size_before);
     return false;
   }
@@ -564,9 +624,16 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
 void System::mapKeyframe(KeyframeJob job) {
   Timer tk;
   Keyframe& kf = createKeyframe(std::move(job.pyr), job.index, job.t_ns, job.exposure, job.T_world_cam, job.light);
-  traceAndActivate(kf);
-  optimiseWindow();
-  selectCandidates(kf, job.image);
+  updateWindow(kf);
+  {
+    // The new keyframe's own candidates depend only on its image: selected while the window's
+    // candidates are traced into it and the window is optimised (which never touch them).
+    tbb::task_group select;
+    select.run([&] { selectCandidates(kf, job.image); });
+    traceAndActivate(kf);
+    optimiseWindow();
+    select.wait();
+  }
   // Older keyframes leave the window: fixed, candidates dropped, kept in the map.
   std::vector<Keyframe*> win = window();
   for (size_t i = 0; i + 1 < map_.size(); ++i) {

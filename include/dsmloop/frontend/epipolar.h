@@ -13,7 +13,7 @@ struct EpipolarOptions {
   double max_residual = 14.0;   ///< per-pixel RMS residual a match may have (grey levels)
   double min_quality = 2.0;     ///< second-best / best energy ratio to accept a match
   double pixel_error = 1.0;     ///< assumed localisation error along the line (px)
-  double max_search_px = 120.0; ///< longest line segment searched (px)
+  double max_search_px = 400.0; ///< longest line segment searched, sampled every pixel (px)
   double idepth_max = 10.0;     ///< upper end of an unbounded interval (1 / nearest depth)
 };
 

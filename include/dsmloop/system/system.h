@@ -55,7 +55,8 @@ struct SystemOptions {
   BundleAdjustmentOptions ba;
   InitializerOptions init;
   KeyframeOptions keyframe;
-  int window_size = 7;              ///< keyframes in the temporal window
+  int window_size = 7;              ///< keyframes in the active window
+  double window_min_visible = 0.05; ///< a keyframe leaves the window when less of it is visible in the newest
   int covisible_keyframes = 3;      ///< older keyframes of the map added to the window when covisible (LMCW)
   double covisible_min_ratio = 0.3; ///< share of an old keyframe's points seen by the newest one
   int active_points = 2500;         ///< active points wanted in the window
@@ -70,7 +71,7 @@ struct SystemOptions {
   template <class V>
   void visit(V& v) {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe);
-    v("window_size", window_size); v("covisible_keyframes", covisible_keyframes);
+    v("window_size", window_size); v("window_min_visible", window_min_visible); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
     v("activate_max_rel_interval", activate_max_rel_interval); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
@@ -78,6 +79,7 @@ struct SystemOptions {
   void check() const {
     tracker.check(); selector.check(); corner.check(); place.check(); ba.check(); init.check(); keyframe.check();
     requireOption(window_size >= 2 && window_size <= 30, "window_size", "must be in [2, 30]");
+    requireOption(window_min_visible >= 0 && window_min_visible < 1, "window_min_visible", "must be in [0, 1)");
     requireOption(covisible_keyframes >= 0, "covisible_keyframes", "must be >= 0");
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
     requireOption(active_points >= 100, "active_points", "must be >= 100");
@@ -162,7 +164,10 @@ class System {
   void selectCandidates(Keyframe& kf, const cv::Mat& image);
   void traceAndActivate(Keyframe& target);
   void optimiseWindow();
+  /// The active window (oldest first): the keyframes whose poses the BA optimises.
   std::vector<Keyframe*> window();
+  /// Drops keyframes from a full window after `newest` joined it (DSO's spatial rule).
+  void updateWindow(const Keyframe& newest);
   /// Older keyframes of the current segment (outside the temporal window) that see the most of
   /// `newest`'s view: DSM's covisible part of the Local Map Covisibility Window.
   std::vector<Keyframe*> covisible(const Keyframe& newest, const std::vector<Keyframe*>& temporal);
@@ -193,6 +198,7 @@ class System {
   double last_a_ = 0, last_b_ = 0;
   std::optional<SE3> anchor_T_world_cam_;  ///< where a new segment starts (last good pose)
   int cell_size_ = 0;
+  std::vector<Keyframe*> window_;  ///< active window of the current segment, by id
   const Vocabulary* vocabulary_ = nullptr;
   KeyframeDatabase database_;
   void addToPlaceDatabase(Keyframe& kf, const std::vector<Keyframe*>& window_and_covisible);
