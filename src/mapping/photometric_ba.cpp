@@ -28,7 +28,7 @@ struct FrameState {
 struct ObsLin {
   double energy = 0, sum_sq = 0;
   int n = 0;
-  Mat84 Mh, Mt;
+  Mat84 Mt;
   Vec4d md;  // depth: J_d,k = md^T z_k
   Mat4d Z;
   Vec4d zr;
@@ -85,27 +85,34 @@ bool evalObs(const MapPoint& p, const Keyframe& host, const Keyframe& target, co
   Eigen::Matrix<double, 2, 3> Jproj;
   Jproj << cam.fx * idz, 0, -cam.fx * X * idz, 0, cam.fy * idz, -cam.fy * Y * idz;
   const Vec3 p_t = pt / rho;
-  const Vec3 p_h = ray / rho;
-  Eigen::Matrix<double, 3, 6> dpt_dt, tmp;
+  Eigen::Matrix<double, 3, 6> dpt_dt;
   dpt_dt.leftCols<3>().setIdentity();
   dpt_dt.rightCols<3>() = -hat(p_t);
-  tmp.leftCols<3>().setIdentity();
-  tmp.rightCols<3>() = -hat(p_h);
-  const Eigen::Matrix<double, 3, 6> dpt_dh = -R * tmp;
   const Vec3 dpt_drho = -R * ray / (rho * rho);
   out->Mt.setZero();
-  out->Mh.setZero();
   out->Mt.topLeftCorner<6, 2>() = (Jproj * dpt_dt).transpose();
-  out->Mh.topLeftCorner<6, 2>() = (Jproj * dpt_dh).transpose();
   // Target: r = I_t - b_t - alpha (I_h - b_h); d r / d a_t = -alpha (I_h - b_h) = z[2]; d r / d b_t = -1.
   out->Mt(6, 2) = 1.0;
   out->Mt(7, 3) = -1.0;
-  // Host: d r / d a_h = +alpha (I_h - b_h) = -z[2]; d r / d b_h = alpha.
-  out->Mh(6, 2) = -1.0;
-  out->Mh(7, 3) = alpha;
+  // The host's Jacobian is the target's times hostFromTarget() of the pair.
   out->md.setZero();
   out->md.head<2>() = Jproj * dpt_drho;
   return true;
+}
+
+// J_host = J_target * A for every observation of a (host, target) pair, with
+// A = diag(-Adj(T_target_host), -1, -alpha): perturbing the host's pose on the left is
+// perturbing T_target_host on the right by the inverse, and the host's (a, b) enter the residual
+// as -1 and -alpha times the target's. So the BA accumulates each pair's target-side system once
+// and maps it to the host's blocks per pair, not per observation (as DSO does).
+Mat8 hostFromTarget(const PairPose& pp, double alpha) {
+  Mat8 A = Mat8::Zero();
+  A.topLeftCorner<3, 3>() = -pp.R;
+  A.block<3, 3>(0, 3) = -hat(pp.t) * pp.R;
+  A.block<3, 3>(3, 3) = -pp.R;
+  A(6, 6) = -1.0;
+  A(7, 7) = -alpha;
+  return A;
 }
 
 // Starts loading the target image rows an observation will sample (rows v-2..v+3 of the DSO
@@ -158,13 +165,14 @@ ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host,
   const double u = cam.fx * pt.x() / pt.z() + cam.cx, v = cam.fy * pt.y() / pt.z() + cam.cy;
   const PyramidLevel& L = target.pyramid.level(0);
   const double alpha = std::exp(ft.a - fh.a) * target.exposure / host.exposure;
+  const Mat8 A = hostFromTarget(pp, alpha);
   for (int k = 0; k < kPatternSize; ++k) {
     const Eigen::Vector3f d = interpolateDI(L.data(), static_cast<float>(u) + kPattern[k][0], static_cast<float>(v) + kPattern[k][1], L.width);
     const double Ih = p.intensity[static_cast<size_t>(k)];
     out.residuals[k] = d[0] - ft.b - alpha * (Ih - fh.b);
     const Vec4d z(d[1], d[2], -alpha * (Ih - fh.b), 1.0);
-    out.J_host.row(k) = (ol.Mh * z).transpose();
     out.J_target.row(k) = (ol.Mt * z).transpose();
+    out.J_host.row(k) = out.J_target.row(k) * A;
     out.J_idepth[k] = ol.md.dot(z);
   }
   return out;
@@ -205,8 +213,8 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   struct Pass {
     double energy = 0, sum_sq = 0;
     int n = 0;
-    std::vector<Eigen::MatrixXd> Hc;
-    std::vector<Eigen::VectorXd> gc;
+    Eigen::MatrixXd H;  // frame system (without priors)
+    Eigen::VectorXd g;
     std::vector<PointLin> plin;
     std::vector<int> good, seen;
   };
@@ -217,8 +225,16 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
         const SE3 T_th = S[static_cast<size_t>(t)].T_cw * S[static_cast<size_t>(h)].T_cw.inverse();
         pair[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
       }
-    P.Hc.assign(nchunks, Eigen::MatrixXd::Zero(N, N));
-    P.gc.assign(nchunks, Eigen::VectorXd::Zero(N));
+    std::vector<Mat8> A(static_cast<size_t>(nf * nf), Mat8::Zero());
+    for (int h = 0; h < nf; ++h)
+      for (int t = 0; t < nf; ++t) {
+        if (h == t) continue;
+        const double alpha = std::exp(S[static_cast<size_t>(t)].a - S[static_cast<size_t>(h)].a) * W(t).exposure / W(h).exposure;
+        A[static_cast<size_t>(h * nf + t)] = hostFromTarget(pair[static_cast<size_t>(t * nf + h)], alpha);
+      }
+    // Per chunk and (host, target) pair: the target-side system of that pair's observations.
+    std::vector<std::vector<Mat8>> Hp(nchunks, std::vector<Mat8>(static_cast<size_t>(nf * nf), Mat8::Zero()));
+    std::vector<std::vector<Vec8>> gp(nchunks, std::vector<Vec8>(static_cast<size_t>(nf * nf), Vec8::Zero()));
     P.plin.assign(np, PointLin());
     P.good.assign(np, 0);
     P.seen.assign(np, 0);
@@ -226,8 +242,6 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     std::vector<int> Nc(nchunks, 0);
     tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
       ObsLin ol;
-      Eigen::MatrixXd& H = P.Hc[c];
-      Eigen::VectorXd& g = P.gc[c];
       for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
         const int h = pts[i].host;
         const int vh = var[static_cast<size_t>(h)];
@@ -266,29 +280,47 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
           SQc[c] += ol.sum_sq;
           Nc[c] += ol.n;
           const int vt = var[static_cast<size_t>(t)];
-          const Eigen::Matrix<double, 4, 8> ZMt_ = ol.Z * ol.Mt.transpose();
+          const size_t pr = static_cast<size_t>(h * nf + t);
+          if (vh >= 0 || vt >= 0) {
+            Hp[c][pr].noalias() += ol.Mt * (ol.Z * ol.Mt.transpose());
+            gp[c][pr].noalias() += ol.Mt * ol.zr;
+          }
           const Vec4d Zmd = ol.Z * ol.md;
-          if (vh >= 0) {
-            H.block<8, 8>(8 * vh, 8 * vh).noalias() += ol.Mh * ol.Z * ol.Mh.transpose();
-            g.segment<8>(8 * vh).noalias() += ol.Mh * ol.zr;
-          }
-          if (vt >= 0) {
-            H.block<8, 8>(8 * vt, 8 * vt).noalias() += ol.Mt * ZMt_;
-            g.segment<8>(8 * vt).noalias() += ol.Mt * ol.zr;
-            pl.Hfd.push_back({vt, ol.Mt * Zmd});
-          }
-          if (vh >= 0 && vt >= 0) {
-            const Mat8 Hht = ol.Mh * ZMt_;
-            H.block<8, 8>(8 * vh, 8 * vt) += Hht;
-            H.block<8, 8>(8 * vt, 8 * vh) += Hht.transpose();
-          }
-          Jhd_sum.noalias() += ol.Mh * Zmd;
+          const Vec8 Jtd = ol.Mt * Zmd;
+          if (vt >= 0) pl.Hfd.push_back({vt, Jtd});
+          if (vh >= 0) Jhd_sum.noalias() += A[pr].transpose() * Jtd;
           pl.Hdd += ol.md.dot(Zmd);
           pl.bd += ol.md.dot(ol.zr);
         }
         if (vh >= 0) pl.Hfd.push_back({vh, Jhd_sum});
       }
     });
+    // Pairs to frame blocks: H_tt += Hp, H_hh += A^T Hp A, H_ht += A^T Hp (summed in chunk order).
+    P.H = Eigen::MatrixXd::Zero(N, N);
+    P.g = Eigen::VectorXd::Zero(N);
+    for (int h = 0; h < nf; ++h)
+      for (int t = 0; t < nf; ++t) {
+        const int vh = var[static_cast<size_t>(h)], vt = var[static_cast<size_t>(t)];
+        if (h == t || (vh < 0 && vt < 0)) continue;
+        const size_t pr = static_cast<size_t>(h * nf + t);
+        Mat8 Hs = Mat8::Zero();
+        Vec8 gs = Vec8::Zero();
+        for (size_t c = 0; c < nchunks; ++c) { Hs += Hp[c][pr]; gs += gp[c][pr]; }
+        const Mat8& Ap = A[pr];
+        if (vt >= 0) {
+          P.H.block<8, 8>(8 * vt, 8 * vt) += Hs;
+          P.g.segment<8>(8 * vt) += gs;
+        }
+        if (vh >= 0) {
+          P.H.block<8, 8>(8 * vh, 8 * vh) += Ap.transpose() * Hs * Ap;
+          P.g.segment<8>(8 * vh) += Ap.transpose() * gs;
+        }
+        if (vh >= 0 && vt >= 0) {
+          const Mat8 Hht = Ap.transpose() * Hs;
+          P.H.block<8, 8>(8 * vh, 8 * vt) += Hht;
+          P.H.block<8, 8>(8 * vt, 8 * vh) += Hht.transpose();
+        }
+      }
     ++rep.passes;
     P.energy = 0;
     P.sum_sq = 0;
@@ -307,9 +339,8 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   rep.final_rms = rep.initial_rms;
   double lambda = 1e-4;
   for (int it = 0; it < o.iterations; ++it) {
-    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(N, N);
-    Eigen::VectorXd g = Eigen::VectorXd::Zero(N);
-    for (size_t c = 0; c < nchunks; ++c) { H += cur.Hc[c]; g += cur.gc[c]; }
+    Eigen::MatrixXd H = cur.H;
+    Eigen::VectorXd g = cur.g;
     for (int f = 0; f < nf; ++f) {
       const int vf = var[static_cast<size_t>(f)];
       if (vf < 0) continue;
