@@ -355,7 +355,12 @@ void System::traceAndActivate(Keyframe& target) {
 void System::optimiseWindow() {
   Timer t;
   std::vector<Keyframe*> win = window();
-  for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i == 0);  // the oldest: gauge
+  // Gauge: the oldest keyframes of the window stay fixed. With one, the BA's scale is free (a
+  // monocular window has 7 gauge freedoms) and drifts a little in every call; two fixed poses
+  // with a baseline between them also hold the scale, as the keyframes outside a local window
+  // do in ORB-SLAM's local BA. Right after initialisation (two keyframes) only the first is.
+  const size_t n_fixed = win.size() > 2 ? static_cast<size_t>(options_.fixed_keyframes) : 1;
+  for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i < n_fixed);
   const std::vector<Keyframe*> cov = covisible(*win.back(), win);
   for (Keyframe* k : cov) {
     k->fixed = true;
@@ -583,7 +588,10 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   const double score = ko.flow_t_weight * best.flow_t / wh + ko.flow_rt_weight * best.flow_rt / wh + ko.affine_weight * std::abs(best.a);
   const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
   const bool need_kf = score > 1.0 || best.rmse > ko.rmse_growth * first_rmse_ || dt > ko.max_interval_s;
-  if (!need_kf) return;
+  if (!need_kf) {
+    deferred_ = 0;
+    return;
+  }
   spdlog::debug("keyframe wanted at frame {}: flow_t {:.1f} flow_rt {:.1f} a {:.3f} rmse {:.2f} (first {:.2f}) dt {:.2f}", index,
                 best.flow_t, best.flow_rt, best.a, best.rmse, first_rmse_, dt);
   {
@@ -592,12 +600,18 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
       // The mapper is still on the last keyframe. Usually tracking goes on against the current
       // reference and asks again next frame; when the view has moved on too far, it waits.
       // Urgent: the view moved far (score) or the reference's points are leaving it (inliers).
-      if (score < ko.urgent_score && best.inlier_ratio >= ko.urgent_inlier_ratio) return;
+      // Or: the keyframe has been put off for max_deferred_frames already (a mapper that is
+      // always a little behind would otherwise space the keyframes out without bound).
+      if (score < ko.urgent_score && best.inlier_ratio >= ko.urgent_inlier_ratio && deferred_ < ko.max_deferred_frames) {
+        ++deferred_;
+        return;
+      }
       Timer tw;
       job_cv_.wait(lock, [this] { return !mapper_busy_; });
       timings_.add("wait_mapper", tw.elapsedMs());
     }
   }
+  deferred_ = 0;
   KeyframeJob job;
   job.light.a = ref.light.a + best.a - std::log(exposure / ref.exposure);
   job.light.b = best.b + std::exp(best.a) * ref.light.b;

@@ -33,12 +33,13 @@ struct KeyframeOptions {
   double max_interval_s = 2.0;          ///< new keyframe at least this often
   double urgent_score = 2.0;            ///< with a busy mapper, tracking waits for it above this score
   double urgent_inlier_ratio = 0.7;     ///< ... or when the tracking inlier share falls below this
+  int max_deferred_frames = 1;          ///< ... or when the keyframe was put off this many frames already
 
   template <class V>
   void visit(V& v) {
     v("flow_t_weight", flow_t_weight); v("flow_rt_weight", flow_rt_weight); v("affine_weight", affine_weight);
     v("rmse_growth", rmse_growth); v("max_interval_s", max_interval_s); v("urgent_score", urgent_score);
-    v("urgent_inlier_ratio", urgent_inlier_ratio);
+    v("urgent_inlier_ratio", urgent_inlier_ratio); v("max_deferred_frames", max_deferred_frames);
   }
   void check() const {
     requireOption(flow_t_weight >= 0 && flow_rt_weight >= 0 && affine_weight >= 0, "keyframe weights", "must be >= 0");
@@ -46,6 +47,7 @@ struct KeyframeOptions {
     requireOption(max_interval_s > 0, "keyframe.max_interval_s", "must be > 0");
     requireOption(urgent_score > 0, "keyframe.urgent_score", "must be > 0");
     requireOption(urgent_inlier_ratio >= 0 && urgent_inlier_ratio <= 1, "keyframe.urgent_inlier_ratio", "must be in [0, 1]");
+    requireOption(max_deferred_frames >= 0, "keyframe.max_deferred_frames", "must be >= 0");
   }
 };
 
@@ -56,6 +58,7 @@ struct SystemOptions {
   InitializerOptions init;
   KeyframeOptions keyframe;
   int window_size = 7;              ///< keyframes in the active window
+  int fixed_keyframes = 2;          ///< oldest window keyframes held fixed in the BA (gauge; 2 also fixes the scale)
   double window_min_visible = 0.05; ///< a keyframe leaves the window when less of it is visible in the newest
   int covisible_keyframes = 3;      ///< older keyframes of the map added to the window when covisible (LMCW)
   double covisible_min_ratio = 0.3; ///< share of an old keyframe's points seen by the newest one
@@ -71,7 +74,7 @@ struct SystemOptions {
   template <class V>
   void visit(V& v) {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe);
-    v("window_size", window_size); v("window_min_visible", window_min_visible); v("covisible_keyframes", covisible_keyframes);
+    v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
     v("activate_max_rel_interval", activate_max_rel_interval); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
@@ -79,6 +82,7 @@ struct SystemOptions {
   void check() const {
     tracker.check(); selector.check(); corner.check(); place.check(); ba.check(); init.check(); keyframe.check();
     requireOption(window_size >= 2 && window_size <= 30, "window_size", "must be in [2, 30]");
+    requireOption(fixed_keyframes >= 1 && fixed_keyframes < window_size, "fixed_keyframes", "must be in [1, window_size)");
     requireOption(window_min_visible >= 0 && window_min_visible < 1, "window_min_visible", "must be in [0, 1)");
     requireOption(covisible_keyframes >= 0, "covisible_keyframes", "must be >= 0");
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
@@ -194,6 +198,7 @@ class System {
   bool stop_mapper_ = false;
   std::optional<ReferenceUpdate> published_;
   double first_rmse_ = 0;
+  int deferred_ = 0;  ///< frames a wanted keyframe has been put off (mapper busy)
   SE3 T_last_ref_, T_prev_ref_;  ///< last two frames relative to the reference keyframe
   double last_a_ = 0, last_b_ = 0;
   std::optional<SE3> anchor_T_world_cam_;  ///< where a new segment starts (last good pose)
