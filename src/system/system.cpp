@@ -460,34 +460,38 @@ bool System::bootstrap(const InitResult& init) {
   ref_ptr_ = &kf1;
   ref_kf_ = kf1.id;
   first_rmse_ = 0;
-  // Frames between the two keyframes: track them against the new reference.
+  // Frames between the two keyframes: track them against the new reference, from the newest
+  // back, each starting from the interpolated pose and from its newer neighbour's result.
   const SE3 T_ref_world = kf1.T_world_cam.inverse();
-  for (size_t i = 0; i < pending_.size(); ++i) {
+  std::optional<SE3> T_ref_next;  // pose (ref <- cam) of the newer neighbour, when tracked
+  for (size_t i = pending_.size(); i-- > 0;) {
     const Pending& p = pending_[i];
     FrameRecord* rec = nullptr;
     for (auto it = frames_.rbegin(); it != frames_.rend(); ++it)
       if (it->index == p.index) { rec = &*it; break; }
     if (!rec) continue;
-    if (i == 0) {
+    if (i == 0 || i + 1 == pending_.size()) {
       rec->tracked = true;
-      rec->ref_kf = kf0.id;
+      rec->ref_kf = i == 0 ? kf0.id : kf1.id;
       rec->T_ref_cam = SE3();
-      continue;
-    }
-    if (i + 1 == pending_.size()) {
-      rec->tracked = true;
-      rec->ref_kf = kf1.id;
-      rec->T_ref_cam = SE3();
+      if (i + 1 == pending_.size()) T_ref_next = SE3();
       continue;
     }
     const double u = static_cast<double>(i) / static_cast<double>(pending_.size() - 1);
     const SE3 T_world_guess = SE3::interpolate(kf0.T_world_cam, kf1.T_world_cam, u);
     const ImagePyramid pyr(p.image, options_.tracker.levels);
-    const TrackResult tr = tracker_->track(pyr, T_ref_world * T_world_guess, 0.0, 0.0);
-    if (tr.ok) {
+    TrackResult best = tracker_->track(pyr, T_ref_world * T_world_guess, 0.0, 0.0);
+    if (T_ref_next) {
+      const TrackResult chained = tracker_->track(pyr, T_ref_next->inverse(), 0.0, 0.0);
+      if (chained.ok && (!best.ok || chained.rmse < best.rmse)) best = chained;
+    }
+    if (best.ok) {
       rec->tracked = true;
       rec->ref_kf = kf1.id;
-      rec->T_ref_cam = tr.T_cur_ref.inverse();
+      rec->T_ref_cam = best.T_cur_ref.inverse();
+      T_ref_next = rec->T_ref_cam;
+    } else {
+      spdlog::debug("frame {} between the initial keyframes could not be tracked", p.index);
     }
   }
   stats_.frames_tracked = static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [](const FrameRecord& f) { return f.tracked; }));
