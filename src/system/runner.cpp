@@ -148,6 +148,9 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["wall_s"] = sum.wall_s;
   j["fps"] = sum.fps;
   j["peak_memory_mib"] = peakMemoryMiB();
+  size_t dormant = 0;
+  for (size_t i = 0; i < system.map().size(); ++i) dormant += system.map().keyframe(i).dormant() ? 1 : 0;
+  j["dormant_keyframes"] = dormant;  // keyframes whose pyramid is released at the end
   nlohmann::json st = nlohmann::json::object();
   for (const auto& [name, s] : system.timings().snapshot())
     st[name] = {{"mean_ms", s.meanMs()}, {"max_ms", s.max_ms}, {"count", s.count}};

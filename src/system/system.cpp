@@ -212,9 +212,11 @@ std::vector<Keyframe*> System::covisible(const Keyframe& newest, const std::vect
   return out;
 }
 
-Keyframe& System::createKeyframe(ImagePyramid pyr, size_t index, int64_t t_ns, double exposure,
+Keyframe& System::createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
                                  const SE3& T_world_cam, const AffineLight& light) {
   auto kf = std::make_unique<Keyframe>();
+  kf->image = image.clone();
+  kf->last_used = map_.size() + 1;
   kf->id = static_cast<int>(map_.size());
   kf->frame_index = index;
   kf->t_ns = t_ns;
@@ -366,6 +368,10 @@ void System::optimiseWindow() {
     k->fixed = true;
     win.push_back(k);
   }
+  for (Keyframe* k : win) {
+    if (k->dormant()) k->pyramid = ImagePyramid(k->image, options_.tracker.levels);  // re-enters the window
+    k->last_used = map_.size();
+  }
   const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba);
   spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes", win.size(),
                 rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations, rep.passes);
@@ -424,10 +430,10 @@ bool System::bootstrap(const InitResult& init) {
   const Pending& first = pending_.front();
   const Pending& cur = pending_.back();
   const SE3 T_world_first = anchor_T_world_cam_.value_or(SE3());
-  Keyframe& kf0 = createKeyframe(ImagePyramid(first.image, options_.tracker.levels), first.index, first.t_ns,
+  Keyframe& kf0 = createKeyframe(ImagePyramid(first.image, options_.tracker.levels), first.image, first.index, first.t_ns,
                                  first.exposure, T_world_first, AffineLight());
   selectCandidates(kf0, first.image);
-  Keyframe& kf1 = createKeyframe(ImagePyramid(cur.image, options_.tracker.levels), cur.index, cur.t_ns,
+  Keyframe& kf1 = createKeyframe(ImagePyramid(cur.image, options_.tracker.levels), cur.image, cur.index, cur.t_ns,
                                  cur.exposure, T_world_first * init.T_cur_first.inverse(), AffineLight());
   // Depth of the first keyframe's candidates by epipolar search in the current frame.
   const float id_lo = static_cast<float>(1.0 / (init.max_depth * 3.0));
@@ -641,7 +647,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
 
 void System::mapKeyframe(KeyframeJob job) {
   Timer tk;
-  Keyframe& kf = createKeyframe(std::move(job.pyr), job.index, job.t_ns, job.exposure, job.T_world_cam, job.light);
+  Keyframe& kf = createKeyframe(std::move(job.pyr), job.image, job.index, job.t_ns, job.exposure, job.T_world_cam, job.light);
   updateWindow(kf);
   {
     // The new keyframe's own candidates depend only on its image: selected while the window's
@@ -660,6 +666,11 @@ void System::mapKeyframe(KeyframeJob job) {
       k.fixed = true;
       k.candidates.clear();
       k.candidates.shrink_to_fit();
+      // Dormant: not in a BA for dormant_after keyframes, and not one of the newest three (the
+      // tracking thread may still be using the previous reference's pyramid).
+      if (options_.dormant_after > 0 && !k.dormant() && i + 3 < map_.size() &&
+          map_.size() - k.last_used >= static_cast<size_t>(options_.dormant_after))
+        k.pyramid = ImagePyramid();
     }
   }
   if (vocabulary_) {

@@ -92,6 +92,27 @@ TEST_F(Pipeline, DeterministicModeIsBitForBitRepeatable) {
   std::filesystem::remove_all(b);
 }
 
+TEST_F(Pipeline, DormantKeyframesChangeNothing) {
+  // Releasing the pyramids of keyframes outside every BA and rebuilding them from the stored
+  // image when they are used again must give the same trajectory as keeping them all.
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  cfg.dataset.max_frames = 120;
+  cfg.system.dormant_after = 0;
+  const std::string keep = tempDir("keep"), release = tempDir("release");
+  runDataset(*dataset_, cfg, keep, false);
+  cfg.system.dormant_after = 1;
+  runDataset(*dataset_, cfg, release, false);
+  const std::string tk = readFile(keep + "/trajectory.txt");
+  EXPECT_FALSE(tk.empty());
+  EXPECT_EQ(tk, readFile(release + "/trajectory.txt"));
+  const std::string jk = readFile(keep + "/run.json"), jr = readFile(release + "/run.json");
+  EXPECT_NE(jk.find("\"dormant_keyframes\": 0"), std::string::npos) << "nothing is released with dormant_after 0";
+  EXPECT_EQ(jr.find("\"dormant_keyframes\": 0"), std::string::npos) << "some keyframes must have been released";
+  std::filesystem::remove_all(keep);
+  std::filesystem::remove_all(release);
+}
+
 TEST_F(Pipeline, ReversedSequenceIsTracked) {
   RunConfig cfg;
   cfg.system.mapping_thread = false;

@@ -68,7 +68,13 @@ struct Keyframe {
   AffineLight light;
   double exposure = 1.0;
   bool fixed = false;  ///< outside the optimisation window
+  /// Pyramid of the keyframe's image. Released while the keyframe is dormant (outside the window
+  /// and not covisible for a while) and rebuilt from `image` when it is used again: the same
+  /// values, so results do not depend on when that happens.
   ImagePyramid pyramid;
+  cv::Mat image;          ///< the undistorted 8-bit image (kept: 1 byte a pixel)
+  size_t last_used = 0;   ///< map size when the keyframe was last in a BA
+  bool dormant() const { return pyramid.levels() == 0; }
   std::vector<MapPoint> points;
   std::vector<CandidatePoint> candidates;
   std::vector<KeyframeCorner> corners;

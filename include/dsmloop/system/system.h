@@ -64,6 +64,7 @@ struct SystemOptions {
   double covisible_min_ratio = 0.3; ///< share of an old keyframe's points seen by the newest one
   int active_points = 2500;         ///< active points wanted in the window
   double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
+  int dormant_after = 5;            ///< release a keyframe's pyramid after this many keyframes outside every BA (0: never)
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
   bool corners = true;              ///< FAST corners in the point selection
   CornerOptions corner;             ///< (corner.cell_px is set to the selection grid)
@@ -76,7 +77,7 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
   }
   void check() const {
@@ -86,6 +87,7 @@ struct SystemOptions {
     requireOption(window_min_visible >= 0 && window_min_visible < 1, "window_min_visible", "must be in [0, 1)");
     requireOption(covisible_keyframes >= 0, "covisible_keyframes", "must be >= 0");
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
+    requireOption(dormant_after >= 0, "dormant_after", "must be >= 0");
     requireOption(active_points >= 100, "active_points", "must be >= 100");
     requireOption(activate_max_rel_interval > 0, "activate_max_rel_interval", "must be > 0");
   }
@@ -163,7 +165,7 @@ class System {
   TrackResult trackWithHypotheses(const ImagePyramid& pyr);
   bool bootstrap(const InitResult& init);
   void track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
-  Keyframe& createKeyframe(ImagePyramid pyr, size_t index, int64_t t_ns, double exposure,
+  Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
                            const SE3& T_world_cam, const AffineLight& light);
   void selectCandidates(Keyframe& kf, const cv::Mat& image);
   void traceAndActivate(Keyframe& target);
