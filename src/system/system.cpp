@@ -10,6 +10,7 @@
 #include <opencv2/core.hpp>
 
 #include "dsmloop/io/trajectory.h"
+#include "dsmloop/system/window_rule.h"
 
 namespace dsmloop {
 
@@ -172,16 +173,9 @@ void System::updateWindow(const Keyframe& newest) {
     ++i;
   }
   while (static_cast<int>(window_.size()) > options_.window_size) {
-    double best = 1e300;
-    size_t drop = 0;
-    for (size_t i = 0; i + 1 < window_.size(); ++i) {
-      double sum = 0;
-      for (size_t j = 0; j + 1 < window_.size(); ++j)
-        if (j != i) sum += 1.0 / (1e-5 + (centre(window_[i]) - centre(window_[j])).norm());
-      const double score = -std::sqrt((centre(window_[i]) - centre(&newest)).norm()) * sum;
-      if (score < best) { best = score; drop = i; }
-    }
-    window_.erase(window_.begin() + static_cast<std::ptrdiff_t>(drop));
+    std::vector<Vec3> centres;
+    for (size_t i = 0; i + 1 < window_.size(); ++i) centres.push_back(centre(window_[i]));
+    window_.erase(window_.begin() + static_cast<std::ptrdiff_t>(keyframeToDrop(centres, centre(&newest))));
   }
 }
 
@@ -320,7 +314,8 @@ void System::traceAndActivate(Keyframe& target) {
       c.quality = r.quality;
       ++c.traced;
       const float mid = 0.5f * (r.idepth_min + r.idepth_max);
-      if (mid > 0 && (r.idepth_max - r.idepth_min) / mid < options_.activate_max_rel_interval)
+      if (mid > 0 && (r.idepth_max - r.idepth_min) / mid < options_.activate_max_rel_interval &&
+          c.traced >= options_.activate_min_traces)
         acts.push_back({host, i, r.idepth});
     }
   }
@@ -442,9 +437,11 @@ bool System::bootstrap(const InitResult& init) {
     c.idepth_min = id_lo;
     c.idepth_max = id_hi;
   }
-  const int saved_budget = options_.active_points;
+  const int saved_budget = options_.active_points, saved_traces = options_.activate_min_traces;
+  options_.activate_min_traces = 1;  // the first map has only this one trace
   traceAndActivate(kf1);
   options_.active_points = saved_budget;
+  options_.activate_min_traces = saved_traces;
   if (kf0.points.size() < 100) {
     spdlog::debug("initialisation rejected: only {} points got a depth", kf0.points.size());
     // Undo: the map keeps no keyframe of a failed attempt.
