@@ -269,7 +269,7 @@ void System::traceAndActivate(Keyframe& target) {
   Timer t;
   std::vector<Keyframe*> win = window();
   const PyramidLevel& T = target.pyramid.level(0);
-  EpipolarOptions eo;
+  const EpipolarOptions& eo = options_.epipolar;
   size_t active = 0;
   for (Keyframe* k : win)
     for (const MapPoint& p : k->points) active += p.outlier ? 0 : 1;

@@ -6,6 +6,7 @@
 #include "dsmloop/image/pyramid.h"
 #include "dsmloop/io/camera.h"
 #include "dsmloop/mapping/map.h"
+#include "dsmloop/util/options.h"
 
 namespace dsmloop {
 
@@ -15,6 +16,19 @@ struct EpipolarOptions {
   double pixel_error = 1.0;     ///< assumed localisation error along the line (px)
   double max_search_px = 400.0; ///< longest line segment searched, sampled every pixel (px)
   double idepth_max = 10.0;     ///< upper end of an unbounded interval (1 / nearest depth)
+
+  template <class V>
+  void visit(V& v) {
+    v("max_residual", max_residual); v("min_quality", min_quality); v("pixel_error", pixel_error);
+    v("max_search_px", max_search_px); v("idepth_max", idepth_max);
+  }
+  void check() const {
+    requireOption(max_residual > 0, "epipolar.max_residual", "must be > 0");
+    requireOption(min_quality >= 1, "epipolar.min_quality", "must be >= 1");
+    requireOption(pixel_error > 0, "epipolar.pixel_error", "must be > 0");
+    requireOption(max_search_px >= 2, "epipolar.max_search_px", "must be >= 2");
+    requireOption(idepth_max > 0, "epipolar.idepth_max", "must be > 0");
+  }
 };
 
 enum class EpipolarStatus { Good, OutOfImage, Skipped, BadMatch, NoBaseline };

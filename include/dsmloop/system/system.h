@@ -57,6 +57,7 @@ struct SystemOptions {
   BundleAdjustmentOptions ba;
   InitializerOptions init;
   KeyframeOptions keyframe;
+  EpipolarOptions epipolar;
   int window_size = 7;              ///< keyframes in the active window
   int fixed_keyframes = 2;          ///< oldest window keyframes held fixed in the BA (gauge; 2 also fixes the scale)
   double window_min_visible = 0.05; ///< a keyframe leaves the window when less of it is visible in the newest
@@ -75,14 +76,14 @@ struct SystemOptions {
 
   template <class V>
   void visit(V& v) {
-    v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe);
+    v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
     v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
   }
   void check() const {
-    tracker.check(); selector.check(); corner.check(); place.check(); ba.check(); init.check(); keyframe.check();
+    tracker.check(); selector.check(); corner.check(); place.check(); ba.check(); init.check(); keyframe.check(); epipolar.check();
     requireOption(window_size >= 2 && window_size <= 30, "window_size", "must be in [2, 30]");
     requireOption(fixed_keyframes >= 1 && fixed_keyframes < window_size, "fixed_keyframes", "must be in [1, window_size)");
     requireOption(window_min_visible >= 0 && window_min_visible < 1, "window_min_visible", "must be in [0, 1)");
