@@ -71,7 +71,7 @@ InitResult Initializer::addFrame(const cv::Mat& image) {
     n2.emplace_back(static_cast<float>((pts_prev_[i].x - cam_.cx) / cam_.fx), static_cast<float>((pts_prev_[i].y - cam_.cy) / cam_.fy));
   }
   cv::Mat mask;
-  const double thr = 1.0 / cam_.fx;
+  const double thr = options_.essential_px / cam_.fx;
   cv::Mat E = cv::findEssentialMat(n1, n2, cv::Mat::eye(3, 3, CV_64F), cv::RANSAC, 0.999, thr, mask);
   if (E.empty() || E.rows != 3) {
     res.reason = "essential matrix failed";

@@ -18,11 +18,13 @@ struct InitializerOptions {
   double min_inlier_ratio = 0.7;    ///< essential-matrix inliers among tracked corners
   int min_tracks = 60;
   int max_frames = 60;              ///< restart from the current frame after this many frames
+  double essential_px = 1.0;        ///< RANSAC inlier distance of the essential matrix (px)
 
   template <class V>
   void visit(V& v) {
     v("max_corners", max_corners); v("min_parallax_px", min_parallax_px); v("min_angle_deg", min_angle_deg);
     v("min_inlier_ratio", min_inlier_ratio); v("min_tracks", min_tracks); v("max_frames", max_frames);
+    v("essential_px", essential_px);
   }
   void check() const {
     requireOption(max_corners >= 50, "init.max_corners", "must be >= 50");
@@ -31,6 +33,7 @@ struct InitializerOptions {
     requireOption(min_inlier_ratio > 0 && min_inlier_ratio <= 1, "init.min_inlier_ratio", "must be in (0, 1]");
     requireOption(min_tracks >= 8, "init.min_tracks", "must be >= 8");
     requireOption(max_frames >= 2, "init.max_frames", "must be >= 2");
+    requireOption(essential_px > 0, "init.essential_px", "must be > 0");
   }
 };
 
