@@ -138,6 +138,12 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
       res.reason == "too few corners to track") {
     spdlog::debug("initialisation restarts at frame {}: {}", index, res.reason);
     initializer_->reset(image);
+    // The frames of the failed attempt wait for a pose: tracked backwards once the map exists.
+    for (Pending& p : pending_) {
+      if (p.index == index) continue;
+      before_init_.push_back(std::move(p));
+      if (static_cast<int>(before_init_.size()) > options_.backfill_frames) before_init_.pop_front();
+    }
     pending_.clear();
     pending_.push_back({index, t_ns, image.clone(), exposure});
   }
@@ -497,6 +503,28 @@ bool System::bootstrap(const InitResult& init) {
       spdlog::debug("frame {} between the initial keyframes could not be tracked", p.index);
     }
   }
+  // Frames of earlier, failed attempts (the camera hardly moved yet): tracked backwards from the
+  // first keyframe, each from its newer neighbour's pose, until one fails.
+  if (!before_init_.empty()) {
+    const std::unique_ptr<Tracker> back = makeTracker(kf0);
+    SE3 T_guess;  // T_cam_kf0 of the newer neighbour (kf0 itself first)
+    int n_ok = 0;
+    for (auto it = before_init_.rbegin(); it != before_init_.rend(); ++it) {
+      FrameRecord* rec = nullptr;
+      for (auto r = frames_.rbegin(); r != frames_.rend(); ++r)
+        if (r->index == it->index) { rec = &*r; break; }
+      if (!rec || rec->tracked) continue;
+      const TrackResult tr = back->track(ImagePyramid(it->image, options_.tracker.levels), T_guess, 0.0, 0.0);
+      if (!tr.ok) break;
+      rec->tracked = true;
+      rec->ref_kf = kf0.id;
+      rec->T_ref_cam = tr.T_cur_ref.inverse();
+      T_guess = tr.T_cur_ref;
+      ++n_ok;
+    }
+    spdlog::info("{} of {} frames before the initialisation tracked backwards", n_ok, before_init_.size());
+    before_init_.clear();
+  }
   stats_.frames_tracked = static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [](const FrameRecord& f) { return f.tracked; }));
   // The previous frame, assuming constant motion from the first keyframe to the second.
   const double n_steps = static_cast<double>(std::max<size_t>(2, pending_.size()) - 1);
@@ -573,6 +601,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     for (size_t i = 0; i < map_.size(); ++i) map_.keyframe(i).fixed = true;
     state_ = State::Initialising;
     initializer_->reset(image);
+    before_init_.clear();
     pending_.clear();
     pending_.push_back({index, t_ns, image.clone(), exposure});
     return;

@@ -3,6 +3,8 @@
 // a pose, and the deterministic mode gives the same trajectory bit for bit.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -111,6 +113,47 @@ TEST_F(Pipeline, DormantKeyframesChangeNothing) {
   EXPECT_EQ(jr.find("\"dormant_keyframes\": 0"), std::string::npos) << "some keyframes must have been released";
   std::filesystem::remove_all(keep);
   std::filesystem::remove_all(release);
+}
+
+TEST_F(Pipeline, FramesBeforeALateInitialisationGetPoses) {
+  // 25 copies of the first frame (a camera that stands still), then the moving sequence. The
+  // initialiser gives up on the static part and restarts (max_frames 8); once it succeeds, the
+  // frames of the failed attempts are tracked backwards from the first keyframe. Every frame has a
+  // pose, and the static ones are all at the same place.
+  namespace fs = std::filesystem;
+  const std::string dir = tempDir("static_start");
+  fs::create_directories(dir);
+  std::vector<fs::path> imgs;
+  for (const auto& e : fs::directory_iterator(*dataset_ + "/mav0/cam0/data")) imgs.push_back(e.path());
+  std::sort(imgs.begin(), imgs.end());
+  ASSERT_GE(imgs.size(), 80u);
+  int n = 0;
+  auto put = [&](const fs::path& src) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%05d.png", n++);
+    fs::copy_file(src, fs::path(dir) / name);
+  };
+  for (int i = 0; i < 25; ++i) put(imgs[0]);
+  for (size_t i = 1; i < 80; ++i) put(imgs[i]);
+  fs::copy_file(*dataset_ + "/mav0/cam0/sensor.yaml", fs::path(dir) / "calib.yaml");
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  cfg.system.init.max_frames = 8;
+  const std::string out = tempDir("static_start_out");
+  const RunSummary s = runDataset(dir, cfg, out, false);
+  EXPECT_EQ(s.frames, 104u);
+  EXPECT_EQ(s.frames_tracked, s.frames);
+  const Trajectory est = readTrajectory(out + "/trajectory.txt");
+  ASSERT_EQ(est.size(), 104u);
+  const double len = pathLength(est);
+  ASSERT_GT(len, 0.0);
+  double spread = 0;
+  for (size_t i = 1; i < 25; ++i)  // frames 0-24 are the static copies
+    spread = std::max(spread, (est.T_world_cam[i].translation() - est.T_world_cam[0].translation()).norm());
+  std::printf("static frames within %.5f of each other, path %.3f (map units)\n", spread, len);
+  EXPECT_LT(spread, 0.01 * len);
+  fs::remove_all(dir);
+  fs::remove_all(out);
 }
 
 TEST_F(Pipeline, ReversedSequenceIsTracked) {

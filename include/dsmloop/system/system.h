@@ -3,6 +3,7 @@
 // order; poses, keyframes and map points come out. Tracking runs on every frame; a keyframe
 // triggers candidate depth search, point activation and windowed photometric bundle adjustment.
 #include <condition_variable>
+#include <deque>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -66,6 +67,7 @@ struct SystemOptions {
   int active_points = 2500;         ///< active points wanted in the window
   double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
   int activate_min_traces = 1;      ///< ... and it has been found in at least this many keyframes
+  int backfill_frames = 300;        ///< frames of failed initialisation attempts kept to be tracked backwards afterwards
   int dormant_after = 5;            ///< release a keyframe's pyramid after this many keyframes outside every BA (0: never)
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
   bool corners = true;              ///< FAST corners in the point selection
@@ -79,7 +81,7 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
   }
   void check() const {
@@ -90,6 +92,7 @@ struct SystemOptions {
     requireOption(covisible_keyframes >= 0, "covisible_keyframes", "must be >= 0");
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
     requireOption(dormant_after >= 0, "dormant_after", "must be >= 0");
+    requireOption(backfill_frames >= 0, "backfill_frames", "must be >= 0");
     requireOption(active_points >= 100, "active_points", "must be >= 100");
     requireOption(activate_max_rel_interval > 0, "activate_max_rel_interval", "must be > 0");
     requireOption(activate_min_traces >= 1, "activate_min_traces", "must be >= 1");
@@ -188,6 +191,7 @@ class System {
   std::unique_ptr<Initializer> initializer_;
   State state_ = State::Initialising;
   std::vector<Pending> pending_;
+  std::deque<Pending> before_init_;  ///< frames of failed initialisation attempts (bounded)
   std::vector<FrameRecord> frames_;
   SystemStats stats_;
   StageTimings timings_;
