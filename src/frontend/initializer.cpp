@@ -12,7 +12,8 @@ Initializer::Initializer(const PinholeCamera& cam, const InitializerOptions& opt
   options_.check();
 }
 
-void Initializer::reset(const cv::Mat& image) {
+void Initializer::reset(const cv::Mat& image, bool retry) {
+  retry_ = retry;
   first_ = image.clone();
   prev_ = first_;
   frames_ = 0;
@@ -80,7 +81,8 @@ InitResult Initializer::addFrame(const cv::Mat& image) {
   cv::Mat R, t, tri;
   const int inl = cv::recoverPose(E, n1, n2, cv::Mat::eye(3, 3, CV_64F), R, t, 50.0, mask, tri);
   res.inliers = inl;
-  if (inl < options_.min_tracks || inl < options_.min_inlier_ratio * static_cast<double>(n1.size())) {
+  const double min_ratio = retry_ ? std::min(options_.min_inlier_ratio, options_.retry_min_inlier_ratio) : options_.min_inlier_ratio;
+  if (inl < options_.min_tracks || inl < min_ratio * static_cast<double>(n1.size())) {
     res.reason = "too few essential-matrix inliers";
     return res;
   }

@@ -137,7 +137,7 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
   if (initializer_->framesSinceFirst() >= options_.init.max_frames || res.reason == "lost the initialisation tracks" ||
       res.reason == "too few corners to track") {
     spdlog::debug("initialisation restarts at frame {}: {}", index, res.reason);
-    initializer_->reset(image);
+    initializer_->reset(image, true);
     // The frames of the failed attempt wait for a pose: tracked backwards once the map exists.
     for (Pending& p : pending_) {
       if (p.index == index) continue;

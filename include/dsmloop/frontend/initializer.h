@@ -16,6 +16,7 @@ struct InitializerOptions {
   double min_parallax_px = 12.0;    ///< median flow (px at 752 wide) before an attempt is made
   double min_angle_deg = 1.0;       ///< median triangulation angle required
   double min_inlier_ratio = 0.7;    ///< essential-matrix inliers among tracked corners
+  double retry_min_inlier_ratio = 0.5;  ///< ... from the second attempt of a segment on
   int min_tracks = 60;
   int max_frames = 60;              ///< restart from the current frame after this many frames
   double essential_px = 1.0;        ///< RANSAC inlier distance of the essential matrix (px)
@@ -24,7 +25,7 @@ struct InitializerOptions {
   void visit(V& v) {
     v("max_corners", max_corners); v("min_parallax_px", min_parallax_px); v("min_angle_deg", min_angle_deg);
     v("min_inlier_ratio", min_inlier_ratio); v("min_tracks", min_tracks); v("max_frames", max_frames);
-    v("essential_px", essential_px);
+    v("essential_px", essential_px); v("retry_min_inlier_ratio", retry_min_inlier_ratio);
   }
   void check() const {
     requireOption(max_corners >= 50, "init.max_corners", "must be >= 50");
@@ -34,6 +35,7 @@ struct InitializerOptions {
     requireOption(min_tracks >= 8, "init.min_tracks", "must be >= 8");
     requireOption(max_frames >= 2, "init.max_frames", "must be >= 2");
     requireOption(essential_px > 0, "init.essential_px", "must be > 0");
+    requireOption(retry_min_inlier_ratio > 0 && retry_min_inlier_ratio <= 1, "init.retry_min_inlier_ratio", "must be in (0, 1]");
   }
 };
 
@@ -49,8 +51,10 @@ struct InitResult {
 class Initializer {
  public:
   Initializer(const PinholeCamera& cam, const InitializerOptions& options);
-  /// Starts over with `image` (CV_8U, undistorted) as the first frame.
-  void reset(const cv::Mat& image);
+  /// Starts over with `image` (CV_8U, undistorted) as the first frame. `retry`: an earlier attempt
+  /// of the same segment failed, so the weaker inlier share (retry_min_inlier_ratio) is accepted:
+  /// the strict test first, and a map with a weaker consensus rather than none at all.
+  void reset(const cv::Mat& image, bool retry = false);
   bool started() const { return !first_.empty(); }
   /// Tracks the corners into `image`; returns ok when the pair first/current initialises.
   InitResult addFrame(const cv::Mat& image);
@@ -62,6 +66,7 @@ class Initializer {
   cv::Mat first_, prev_;
   std::vector<cv::Point2f> pts_first_, pts_prev_;
   int frames_ = 0;
+  bool retry_ = false;
 };
 
 }  // namespace dsmloop
