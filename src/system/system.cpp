@@ -151,6 +151,26 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
 
 std::vector<Keyframe*> System::window() { return window_; }
 
+std::optional<double> System::visibleShare(const Keyframe& k, const SE3& T_new_world, size_t stride, double border) const {
+  const SE3 T_nk = T_new_world * k.T_world_cam;
+  int seen = 0, n = 0;
+  for (size_t j = 0; j < k.points.size(); j += stride) {
+    const MapPoint& p = k.points[j];
+    if (p.outlier) continue;
+    ++n;
+    const Vec3 X = T_nk * (cam_.unproject(Vec2(p.u, p.v)) / p.idepth);
+    if (X.z() > 1e-3 && cam_.inImage(cam_.project(X), border)) ++seen;
+  }
+  if (n == 0) return std::nullopt;
+  return static_cast<double>(seen) / n;
+}
+
+FrameRecord* System::recordOf(size_t index) {
+  for (auto it = frames_.rbegin(); it != frames_.rend(); ++it)
+    if (it->index == index) return &*it;
+  return nullptr;
+}
+
 void System::updateWindow(const Keyframe& newest) {
   // DSO's rule for which keyframe leaves a full window, on the camera centres: keyframes that
   // hardly see into the newest one leave first; otherwise the one with the smallest
@@ -158,21 +178,9 @@ void System::updateWindow(const Keyframe& newest) {
   // purely temporal window loses its well-triangulated keyframes when the camera turns).
   const SE3 T_new_world = newest.T_world_cam.inverse();
   auto centre = [](const Keyframe* k) -> Vec3 { return k->T_world_cam.translation(); };
-  auto visibleShare = [&](const Keyframe* k) {
-    const SE3 T_nk = T_new_world * k->T_world_cam;
-    int seen = 0, n = 0;
-    for (size_t j = 0; j < k->points.size(); j += 2) {
-      const MapPoint& p = k->points[j];
-      if (p.outlier) continue;
-      ++n;
-      const Vec3 X = T_nk * (cam_.unproject(Vec2(p.u, p.v)) / p.idepth);
-      if (X.z() > 1e-3 && cam_.inImage(cam_.project(X), 4)) ++seen;
-    }
-    return n ? static_cast<double>(seen) / n : 1.0;
-  };
   const int min_frames = std::max(2, options_.window_size - 2);
   for (size_t i = 0; i + 1 < window_.size() && static_cast<int>(window_.size()) > min_frames;) {
-    if (window_[i] != &newest && visibleShare(window_[i]) < options_.window_min_visible) {
+    if (window_[i] != &newest && visibleShare(*window_[i], T_new_world, 2, 4).value_or(1.0) < options_.window_min_visible) {
       window_.erase(window_.begin() + static_cast<std::ptrdiff_t>(i));
       continue;
     }
@@ -195,15 +203,7 @@ std::vector<Keyframe*> System::covisible(const Keyframe& newest, const std::vect
     if (k.segment != segment_ || k.points.empty()) continue;
     if (std::find(temporal.begin(), temporal.end(), &k) != temporal.end()) continue;
     if (k.T_world_cam.rotation().col(2).dot(dir_new) < 0.5) continue;  // more than 60 degrees apart
-    const SE3 T_nk = T_new_world * k.T_world_cam;
-    int seen = 0, n = 0;
-    for (size_t j = 0; j < k.points.size(); j += 4) {
-      const MapPoint& p = k.points[j];
-      ++n;
-      const Vec3 X = T_nk * (cam_.unproject(Vec2(p.u, p.v)) / p.idepth);
-      if (X.z() > 1e-3 && cam_.inImage(cam_.project(X), 8)) ++seen;
-    }
-    const double ratio = n ? static_cast<double>(seen) / n : 0.0;
+    const double ratio = visibleShare(k, T_new_world, 4, 8).value_or(0.0);
     if (ratio >= options_.covisible_min_ratio) scored.push_back({ratio, &k});
   }
   std::stable_sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
@@ -271,7 +271,7 @@ void System::selectCandidates(Keyframe& kf, const cv::Mat& image) {
   timings_.add("select", t.elapsedMs());
 }
 
-void System::traceAndActivate(Keyframe& target) {
+void System::traceAndActivate(Keyframe& target, int min_traces) {
   Timer t;
   std::vector<Keyframe*> win = window();
   const PyramidLevel& T = target.pyramid.level(0);
@@ -321,7 +321,7 @@ void System::traceAndActivate(Keyframe& target) {
       ++c.traced;
       const float mid = 0.5f * (r.idepth_min + r.idepth_max);
       if (mid > 0 && (r.idepth_max - r.idepth_min) / mid < options_.activate_max_rel_interval &&
-          c.traced >= options_.activate_min_traces)
+          c.traced >= min_traces)
         acts.push_back({host, i, r.idepth});
     }
   }
@@ -443,11 +443,7 @@ bool System::bootstrap(const InitResult& init) {
     c.idepth_min = id_lo;
     c.idepth_max = id_hi;
   }
-  const int saved_budget = options_.active_points, saved_traces = options_.activate_min_traces;
-  options_.activate_min_traces = 1;  // the first map has only this one trace
-  traceAndActivate(kf1);
-  options_.active_points = saved_budget;
-  options_.activate_min_traces = saved_traces;
+  traceAndActivate(kf1, 1);  // the first map has only this one trace
   if (kf0.points.size() < 100) {
     spdlog::debug("initialisation rejected: only {} points got a depth", kf0.points.size());
     // Undo: the map keeps no keyframe of a failed attempt.
@@ -475,9 +471,7 @@ bool System::bootstrap(const InitResult& init) {
   std::optional<SE3> T_ref_next;  // pose (ref <- cam) of the newer neighbour, when tracked
   for (size_t i = pending_.size(); i-- > 0;) {
     const Pending& p = pending_[i];
-    FrameRecord* rec = nullptr;
-    for (auto it = frames_.rbegin(); it != frames_.rend(); ++it)
-      if (it->index == p.index) { rec = &*it; break; }
+    FrameRecord* rec = recordOf(p.index);
     if (!rec) continue;
     if (i == 0 || i + 1 == pending_.size()) {
       rec->tracked = true;
@@ -510,9 +504,7 @@ bool System::bootstrap(const InitResult& init) {
     SE3 T_guess;  // T_cam_kf0 of the newer neighbour (kf0 itself first)
     int n_ok = 0;
     for (auto it = before_init_.rbegin(); it != before_init_.rend(); ++it) {
-      FrameRecord* rec = nullptr;
-      for (auto r = frames_.rbegin(); r != frames_.rend(); ++r)
-        if (r->index == it->index) { rec = &*r; break; }
+      FrameRecord* rec = recordOf(it->index);
       if (!rec || rec->tracked) continue;
       const TrackResult tr = back->track(ImagePyramid(it->image, options_.tracker.levels), T_guess, 0.0, 0.0);
       if (!tr.ok) break;
@@ -680,7 +672,7 @@ void System::mapKeyframe(KeyframeJob job) {
     // candidates are traced into it and the window is optimised (which never touch them).
     tbb::task_group select;
     select.run([&] { selectCandidates(kf, job.image); });
-    traceAndActivate(kf);
+    traceAndActivate(kf, options_.activate_min_traces);
     optimiseWindow();
     select.wait();
   }

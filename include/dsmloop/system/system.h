@@ -174,7 +174,14 @@ class System {
   Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
                            const SE3& T_world_cam, const AffineLight& light);
   void selectCandidates(Keyframe& kf, const cv::Mat& image);
-  void traceAndActivate(Keyframe& target);
+  /// Traces the window's candidates into `target` and activates those that converged and have
+  /// been found in at least `min_traces` keyframes.
+  void traceAndActivate(Keyframe& target, int min_traces);
+  /// Share of `k`'s points (every `stride`-th) that project into the newest keyframe's image
+  /// (camera-from-world `T_new_world`) at least `border` pixels inside; nullopt without points.
+  std::optional<double> visibleShare(const Keyframe& k, const SE3& T_new_world, size_t stride, double border) const;
+  /// The record of the frame with this play index (searched from the newest).
+  FrameRecord* recordOf(size_t index);
   void optimiseWindow();
   /// The active window (oldest first): the keyframes whose poses the BA optimises.
   std::vector<Keyframe*> window();
