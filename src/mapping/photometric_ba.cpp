@@ -20,6 +20,11 @@ struct FrameState {
   double a, b;
 };
 
+// The affine gain from host to target at these states (AffineLight's, with the exposures).
+double pairAlpha(const FrameState& fh, const FrameState& ft, const Keyframe& host, const Keyframe& target) {
+  return AffineLight::alpha(AffineLight{fh.a, fh.b}, AffineLight{ft.a, ft.b}, host.exposure, target.exposure);
+}
+
 // Per pattern pixel k the Jacobian of the residual with respect to a frame's 8 parameters is
 // M_frame * z_k with z_k = (gx, gy, A_k, 1): the geometric part is the image gradient through
 // the 2x6 projection Jacobian, shared by the whole pattern (DSO's approximation). So one
@@ -52,7 +57,7 @@ bool evalObs(const MapPoint& p, const Keyframe& host, const Keyframe& target, co
   const double u = cam.fx * pt.x() * iz + cam.cx, v = cam.fy * pt.y() * iz + cam.cy;
   const PyramidLevel& L = target.pyramid.level(0);
   if (!(u > 3 && v > 3 && u < L.width - 4 && v < L.height - 4)) return false;
-  const double alpha = std::exp(ft.a - fh.a) * target.exposure / host.exposure;
+  const double alpha = pairAlpha(fh, ft, host, target);
   const double c2 = o.gradient_weight_c * o.gradient_weight_c;
   const float fu = static_cast<float>(u), fv = static_cast<float>(v);
   out->energy = 0;
@@ -164,7 +169,7 @@ ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host,
   const Vec3 pt = pp.R * cam.unproject(Vec2(p.u, p.v)) + pp.t * static_cast<double>(p.idepth);
   const double u = cam.fx * pt.x() / pt.z() + cam.cx, v = cam.fy * pt.y() / pt.z() + cam.cy;
   const PyramidLevel& L = target.pyramid.level(0);
-  const double alpha = std::exp(ft.a - fh.a) * target.exposure / host.exposure;
+  const double alpha = pairAlpha(fh, ft, host, target);
   const Mat8 A = hostFromTarget(pp, alpha);
   for (int k = 0; k < kPatternSize; ++k) {
     const Eigen::Vector3f d = interpolateDI(L.data(), static_cast<float>(u) + kPattern[k][0], static_cast<float>(v) + kPattern[k][1], L.width);
@@ -207,7 +212,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   std::vector<std::vector<char>> active(np, std::vector<char>(static_cast<size_t>(nf), 0));
 
   // One pass over all observations at a state gives everything an LM step needs: the energy,
-  // the frame system (per chunk), the depth terms per point, and each point's agreement counts
+  // the frame system, the depth terms per point, and each point's agreement counts
   // for the outlier decision. The memory traffic of sampling the target images dominates the
   // cost, so the energy of a trial step and the linearisation for the next are one pass.
   struct Pass {
@@ -229,7 +234,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     for (int h = 0; h < nf; ++h)
       for (int t = 0; t < nf; ++t) {
         if (h == t) continue;
-        const double alpha = std::exp(S[static_cast<size_t>(t)].a - S[static_cast<size_t>(h)].a) * W(t).exposure / W(h).exposure;
+        const double alpha = pairAlpha(S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], W(h), W(t));
         A[static_cast<size_t>(h * nf + t)] = hostFromTarget(pair[static_cast<size_t>(t * nf + h)], alpha);
       }
     // Per chunk and (host, target) pair: the target-side system of that pair's observations.
