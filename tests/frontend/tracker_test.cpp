@@ -45,17 +45,35 @@ double rotErrDeg(const SE3& a, const SE3& b) { return (a.inverse() * b).log().ta
 
 // 3 cm right, 1 cm up, 2 cm forward, ~1.6 degrees of rotation.
 const SE3 kMotion = odo_test::motion(0.03, -0.01, 0.02, 0.5 * kDeg, 1.2 * kDeg, -0.8 * kDeg);
+
+// The frame rendered after kMotion, and its true pose relative to the reference.
+struct Moved {
+  ImagePyramid cur;
+  SE3 T_true;  // T_cur_ref
+};
+const Moved& moved() {
+  static const Moved m = [] {
+    const SE3 T_wc = currentPose(kMotion);
+    return Moved{ImagePyramid(odo_test::synth().renderAt(T_wc).image, 5), T_wc.inverse() * reference().T_wr};
+  }();
+  return m;
+}
+
+// A tracker with default options and the reference frame set.
+Tracker referenceTracker() {
+  Tracker tracker(odo_test::camera(), TrackerOptions{});
+  tracker.setReference(&reference().pyr, reference().points);
+  return tracker;
+}
 }  // namespace
 
 TEST(Tracker, RecoversAKnownPoseFromIdentity) {
   const Reference& ref = reference();
   ASSERT_GT(ref.points.size(), 800u);
-  const SE3 T_wc = currentPose(kMotion);
-  const ImagePyramid cur(odo_test::synth().renderAt(T_wc).image, 5);
-  const SE3 T_true = T_wc.inverse() * ref.T_wr;
+  const ImagePyramid& cur = moved().cur;
+  const SE3& T_true = moved().T_true;
 
-  Tracker tracker(odo_test::camera(), TrackerOptions{});
-  tracker.setReference(&ref.pyr, ref.points);
+  const Tracker tracker = referenceTracker();
   EXPECT_EQ(tracker.referencePoints(), ref.points.size());
   const TrackResult res = tracker.track(cur, SE3(), 0, 0);
   const double et = transErr(res.T_cur_ref, T_true), er = rotErrDeg(res.T_cur_ref, T_true);
@@ -121,12 +139,9 @@ TEST(Tracker, RecoversAffineBrightnessWithMotion) {
 }
 
 TEST(Tracker, WildlyWrongStartIsNotAcceptedAsGood) {
-  const Reference& ref = reference();
-  const SE3 T_wc = currentPose(kMotion);
-  const ImagePyramid cur(odo_test::synth().renderAt(T_wc).image, 5);
-  const SE3 T_true = T_wc.inverse() * ref.T_wr;
-  Tracker tracker(odo_test::camera(), TrackerOptions{});
-  tracker.setReference(&ref.pyr, ref.points);
+  const ImagePyramid& cur = moved().cur;
+  const SE3& T_true = moved().T_true;
+  const Tracker tracker = referenceTracker();
   for (const SE3& off : {odo_test::motion(0.4, 0.2, 0, 0, 25 * kDeg, 0), odo_test::motion(0, 0, 0, 0, 0, 60 * kDeg),
                          odo_test::motion(-0.5, 0, 0.3, 20 * kDeg, 0, 0)}) {
     const TrackResult res = tracker.track(cur, off * T_true, 0, 0);
@@ -142,12 +157,9 @@ TEST(Tracker, WildlyWrongStartIsNotAcceptedAsGood) {
 }
 
 TEST(Tracker, CoarseCostRanksTheTruePoseFirst) {
-  const Reference& ref = reference();
-  const SE3 T_wc = currentPose(kMotion);
-  const ImagePyramid cur(odo_test::synth().renderAt(T_wc).image, 5);
-  const SE3 T_true = T_wc.inverse() * ref.T_wr;
-  Tracker tracker(odo_test::camera(), TrackerOptions{});
-  tracker.setReference(&ref.pyr, ref.points);
+  const ImagePyramid& cur = moved().cur;
+  const SE3& T_true = moved().T_true;
+  const Tracker tracker = referenceTracker();
   const double c_true = tracker.coarseCost(cur, T_true, 0, 0);
   EXPECT_LT(c_true, tracker.coarseCost(cur, odo_test::motion(0.2, 0, 0) * T_true, 0, 0));
   EXPECT_LT(c_true, tracker.coarseCost(cur, odo_test::motion(0, 0, 0, 0, 10 * kDeg, 0) * T_true, 0, 0));

@@ -47,6 +47,15 @@ class Pipeline : public ::testing::Test {
     delete dataset_;
   }
   static std::string* dataset_;
+
+  static Trajectory groundTruth() { return readTrajectory(*dataset_ + "/groundtruth_tum.txt"); }
+  /// APE RMSE of out/trajectory.txt against the rendered ground truth after Sim(3) alignment.
+  static double apeSim3(const std::string& out) {
+    EvalOptions eo;
+    eo.align = true;
+    eo.correct_scale = true;
+    return evaluate(groundTruth(), readTrajectory(out + "/trajectory.txt"), eo).ape.stats.rmse;
+  }
 };
 std::string* Pipeline::dataset_ = nullptr;
 
@@ -59,16 +68,9 @@ TEST_F(Pipeline, SyntheticRoomApeUnderOnePercentOfPath) {
   EXPECT_EQ(s.lost, 0);
   // Initialisation needs a few frames of parallax; every frame from its first frame on is tracked.
   EXPECT_GE(s.frames_tracked, 150u);
-  const Trajectory gt = readTrajectory(*dataset_ + "/groundtruth_tum.txt");
-  const Trajectory est = readTrajectory(out + "/trajectory.txt");
-  EvalOptions eo;
-  eo.align = true;
-  eo.correct_scale = true;
-  const EvalResult r = evaluate(gt, est, eo);
-  const double len = pathLength(gt);
-  std::printf("APE rmse %.4f m over a %.2f m path (%.3f %%), %zu keyframes\n", r.ape.stats.rmse, len,
-              100.0 * r.ape.stats.rmse / len, s.keyframes);
-  EXPECT_LT(r.ape.stats.rmse, 0.01 * len);
+  const double ape = apeSim3(out), len = pathLength(groundTruth());
+  std::printf("APE rmse %.4f m over a %.2f m path (%.3f %%), %zu keyframes\n", ape, len, 100.0 * ape / len, s.keyframes);
+  EXPECT_LT(ape, 0.01 * len);
   EXPECT_TRUE(std::filesystem::exists(out + "/keyframes.txt"));
   EXPECT_TRUE(std::filesystem::exists(out + "/map.ply"));
   EXPECT_TRUE(std::filesystem::exists(out + "/config.yaml"));
@@ -163,13 +165,7 @@ TEST_F(Pipeline, ReversedSequenceIsTracked) {
   const std::string out = tempDir("rev");
   const RunSummary s = runDataset(*dataset_, cfg, out, false);
   EXPECT_GE(s.frames_tracked, 150u);
-  const Trajectory gt = readTrajectory(*dataset_ + "/groundtruth_tum.txt");
-  const Trajectory est = readTrajectory(out + "/trajectory.txt");
-  EvalOptions eo;
-  eo.align = true;
-  eo.correct_scale = true;
-  const EvalResult r = evaluate(gt, est, eo);
-  EXPECT_LT(r.ape.stats.rmse, 0.01 * pathLength(gt));
+  EXPECT_LT(apeSim3(out), 0.01 * pathLength(groundTruth()));
   std::filesystem::remove_all(out);
 }
 
