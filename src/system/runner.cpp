@@ -148,8 +148,15 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["wall_s"] = sum.wall_s;
   j["fps"] = sum.fps;
   j["peak_memory_mib"] = peakMemoryMiB();
-  size_t dormant = 0;
-  for (size_t i = 0; i < system.map().size(); ++i) dormant += system.map().keyframe(i).dormant() ? 1 : 0;
+  // Per-keyframe figures of the final map, in one pass.
+  size_t dormant = 0, with_candidates = 0, corners = 0, corner_points = 0;
+  for (size_t i = 0; i < system.map().size(); ++i) {
+    const Keyframe& k = system.map().keyframe(i);
+    dormant += k.dormant() ? 1 : 0;
+    with_candidates += k.place_candidates.empty() ? 0 : 1;
+    corners += k.corners.size();
+    for (const MapPoint& p : k.points) corner_points += p.is_corner ? 1 : 0;
+  }
   j["dormant_keyframes"] = dormant;  // keyframes whose pyramid is released at the end
   nlohmann::json st = nlohmann::json::object();
   for (const auto& [name, s] : system.timings().snapshot())
@@ -158,20 +165,9 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["config"] = optionsToJson(config);
   j["place"] = {{"vocabulary", vocab_path.empty() ? std::string("none") : vocab_path},
                 {"queries", system.stats().place_queries},
-                {"keyframes_with_candidates", [&] {
-                   int n = 0;
-                   for (size_t i = 0; i < system.map().size(); ++i) n += system.map().keyframe(i).place_candidates.empty() ? 0 : 1;
-                   return n;
-                 }()}};
-  {
-    size_t corners = 0, corner_points = 0;
-    for (size_t i = 0; i < system.map().size(); ++i) {
-      corners += system.map().keyframe(i).corners.size();
-      for (const MapPoint& p : system.map().keyframe(i).points) corner_points += p.is_corner ? 1 : 0;
-    }
-    j["corners"] = {{"enabled", config.system.corners}, {"detected", corners}, {"points_from_corners", corner_points},
-                    {"share_of_points", sum.points ? static_cast<double>(corner_points) / static_cast<double>(sum.points) : 0.0}};
-  }
+                {"keyframes_with_candidates", with_candidates}};
+  j["corners"] = {{"enabled", config.system.corners}, {"detected", corners}, {"points_from_corners", corner_points},
+                  {"share_of_points", sum.points ? static_cast<double>(corner_points) / static_cast<double>(sum.points) : 0.0}};
   if (auto gt = ds->groundTruth(); gt && traj.size() >= 3) {
     try {
       EvalOptions eo;

@@ -82,7 +82,6 @@ void System::adoptReference() {
   rec.T_ref_cam = SE3();
   tracker_ = std::move(up->tracker);
   ref_ptr_ = up->kf;
-  ref_kf_ = up->kf->id;
   first_rmse_ = 0;
 }
 
@@ -463,7 +462,6 @@ bool System::bootstrap(const InitResult& init) {
   state_ = State::Tracking;
   tracker_ = makeTracker(kf1);
   ref_ptr_ = &kf1;
-  ref_kf_ = kf1.id;
   first_rmse_ = 0;
   // Frames between the two keyframes: track them against the new reference, from the newest
   // back, each starting from the interpolated pose and from its newer neighbour's result.
@@ -600,7 +598,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   }
   if (first_rmse_ == 0) first_rmse_ = best.rmse;
   rec.tracked = true;
-  rec.ref_kf = ref_kf_;
+  rec.ref_kf = ref_ptr_->id;
   rec.T_ref_cam = best.T_cur_ref.inverse();
   rec.rmse = best.rmse;
   frames_.push_back(rec);

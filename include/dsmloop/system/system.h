@@ -203,7 +203,6 @@ class System {
   SystemStats stats_;
   StageTimings timings_;
   int segment_ = 0;
-  int ref_kf_ = -1;
   Keyframe* ref_ptr_ = nullptr;
   // Mapping thread: one job at a time; the tracker only submits when it is idle.
   std::thread mapper_;
