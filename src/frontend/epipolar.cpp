@@ -11,12 +11,16 @@ void initCandidate(CandidatePoint& c, const PyramidLevel& host, float u, float v
   c.idepth_min = 0.0f;
   c.idepth_max = -1.0f;
   float gsum = 0;
+  c.gxx = c.gxy = c.gyy = 0;
   for (int k = 0; k < kPatternSize; ++k) {
     const Eigen::Vector3f d = interpolateDI(host.data(), u + kPattern[k][0], v + kPattern[k][1], host.width);
     c.intensity[static_cast<size_t>(k)] = d[0];
     const float g2 = d[1] * d[1] + d[2] * d[2];
     c.weight[static_cast<size_t>(k)] = std::sqrt(1500.f / (1500.f + g2));
     gsum += g2;
+    c.gxx += d[1] * d[1];
+    c.gxy += d[1] * d[2];
+    c.gyy += d[2] * d[2];
   }
   c.grad_sq = gsum / kPatternSize;
 }
@@ -125,8 +129,16 @@ EpipolarResult searchEpipolar(const CandidatePoint& c, const PinholeCamera& cam,
     return (Rr.y() - ny * Rr.z()) / dy;
   };
   const double rho = rhoAt(uv);
-  // Uncertainty: the pixel error along the line, larger where the gradient is across the line.
-  const double e_px = opt.pixel_error;
+  // Uncertainty along the line: the pattern locates the match well along the line only as far
+  // as its gradients point along it. With a = d^T G d and b = n^T G n (G the host's gradient
+  // structure, d the line direction, n its normal) the error grows as (a + b) / a: pixel_error
+  // for gradients along the line, up to max_pixel_error for an edge that runs along it (as DSO
+  // bounds it; the host's gradient directions stand for the target's, rotations being small).
+  const double ga = c.gxx * dir.x() * dir.x() + 2 * c.gxy * dir.x() * dir.y() + c.gyy * dir.y() * dir.y();
+  const double gb = c.gxx * dir.y() * dir.y() - 2 * c.gxy * dir.x() * dir.y() + c.gyy * dir.x() * dir.x();
+  double e_px = opt.max_pixel_error;
+  if (ga > 1e-9) e_px = std::min(opt.max_pixel_error, opt.pixel_error * 0.5 * (1.0 + (ga + gb) / ga));
+  res.pixel_error = static_cast<float>(e_px);
   double r1 = rhoAt(uv - e_px * dir), r2 = rhoAt(uv + e_px * dir);
   if (r1 > r2) std::swap(r1, r2);
   res.idepth = static_cast<float>(rho);

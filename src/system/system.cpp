@@ -357,16 +357,30 @@ void System::traceAndActivate(Keyframe& target, int min_traces) {
 void System::optimiseWindow() {
   Timer t;
   std::vector<Keyframe*> win = window();
-  // Gauge: the oldest keyframes of the window stay fixed. With one, the BA's scale is free (a
-  // monocular window has 7 gauge freedoms) and drifts a little in every call; two fixed poses
-  // with a baseline between them also hold the scale, as the keyframes outside a local window
-  // do in ORB-SLAM's local BA. Right after initialisation (two keyframes) only the first is.
+  // Gauge: the oldest keyframe(s) of the window stay fixed (a monocular window has 7 gauge
+  // freedoms). The scale is held by the fixed keyframes outside the window that the BA also
+  // sees: the covisible ones and the anchors below. Fixing the two oldest window keyframes
+  // instead ties the scale to the one short baseline between them, and its error then carries
+  // over from window to window (on KITTI sub-sequences the scale collapsed 10x that way).
+  // Right after initialisation (two keyframes) only the first is fixed.
   const size_t n_fixed = win.size() > 2 ? static_cast<size_t>(options_.fixed_keyframes) : 1;
   for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i < n_fixed);
   const std::vector<Keyframe*> cov = covisible(*win.back(), win);
   for (Keyframe* k : cov) {
     k->fixed = true;
     win.push_back(k);
+  }
+  // Anchors: the newest keyframes that left the window (and are not covisible ones), fixed, with
+  // their points: the scale of the window is held by several fixed poses spread over the path
+  // just behind it, as DSM keeps old keyframes as fixed targets of the window's points.
+  int n_anchor = 0;
+  for (size_t i = map_.size(); i-- > 0 && n_anchor < options_.anchor_keyframes;) {
+    Keyframe& k = map_.keyframe(i);
+    if (k.segment != segment_) break;
+    if (std::find(win.begin(), win.end(), &k) != win.end()) continue;
+    k.fixed = true;
+    win.push_back(&k);
+    ++n_anchor;
   }
   for (Keyframe* k : win) {
     if (k->dormant()) k->pyramid = ImagePyramid(k->image, options_.tracker.levels);  // re-enters the window

@@ -45,6 +45,7 @@ struct CandidatePoint {
   std::array<float, kPatternSize> intensity{};
   std::array<float, kPatternSize> weight{};
   float grad_sq = 0;
+  float gxx = 0, gxy = 0, gyy = 0;  ///< host gradient structure over the pattern (sum of g g^T)
   float quality = 0;       ///< second-best / best SSD ratio of the last search
   int traced = 0;          ///< successful searches so far
   bool is_corner = false;

@@ -60,13 +60,14 @@ struct SystemOptions {
   KeyframeOptions keyframe;
   EpipolarOptions epipolar;
   int window_size = 7;              ///< keyframes in the active window
-  int fixed_keyframes = 2;          ///< oldest window keyframes held fixed in the BA (gauge; 2 also fixes the scale)
+  int fixed_keyframes = 1;          ///< oldest window keyframes held fixed in the BA (gauge)
   double window_min_visible = 0.05; ///< a keyframe leaves the window when less of it is visible in the newest
-  int covisible_keyframes = 3;      ///< older keyframes of the map added to the window when covisible (LMCW)
+  int covisible_keyframes = 2;      ///< older keyframes of the map added to the window when covisible (LMCW)
   double covisible_min_ratio = 0.3; ///< share of an old keyframe's points seen by the newest one
-  int active_points = 2500;         ///< active points wanted in the window
+  int anchor_keyframes = 3;         ///< newest keyframes that left the window added to the BA, fixed (scale anchor)
+  int active_points = 2000;         ///< active points wanted in the window
   double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
-  int activate_min_traces = 1;      ///< ... and it has been found in at least this many keyframes
+  int activate_min_traces = 2;      ///< ... and it has been found in at least this many keyframes
   int backfill_frames = 300;        ///< frames of failed initialisation attempts kept to be tracked backwards afterwards
   int dormant_after = 5;            ///< release a keyframe's pyramid after this many keyframes outside every BA (0: never)
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
@@ -80,7 +81,7 @@ struct SystemOptions {
   void visit(V& v) {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
-    v("covisible_min_ratio", covisible_min_ratio); v("active_points", active_points);
+    v("covisible_min_ratio", covisible_min_ratio); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
     v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
   }
@@ -90,6 +91,7 @@ struct SystemOptions {
     requireOption(fixed_keyframes >= 1 && fixed_keyframes < window_size, "fixed_keyframes", "must be in [1, window_size)");
     requireOption(window_min_visible >= 0 && window_min_visible < 1, "window_min_visible", "must be in [0, 1)");
     requireOption(covisible_keyframes >= 0, "covisible_keyframes", "must be >= 0");
+    requireOption(anchor_keyframes >= 0, "anchor_keyframes", "must be >= 0");
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
     requireOption(dormant_after >= 0, "dormant_after", "must be >= 0");
     requireOption(backfill_frames >= 0, "backfill_frames", "must be >= 0");
