@@ -124,3 +124,38 @@ TEST(Epipolar, WrongRotationGivesMostlyNoGoodMatch) {
     EXPECT_LT(s.good_accurate, 0.03 * s.n) << deg;
   }
 }
+
+// The interval's pixel error follows the gradient direction against the line: a pattern whose
+// gradient points along the epipolar line is located to pixel_error, one on an edge that runs
+// along the line (gradient across it) only to max_pixel_error.
+TEST(Epipolar, IntervalWidensForAnEdgeAlongTheLine) {
+  const PinholeCamera cam = odo_test::camera();
+  // Smooth stripes: a sine of period 16 px across x (gradient along x) or across y.
+  auto stripes = [&](bool along_x, float shift_px) {
+    cv::Mat img(cam.height, cam.width, CV_8U);
+    for (int y = 0; y < img.rows; ++y)
+      for (int x = 0; x < img.cols; ++x) {
+        // Amplitude varies slowly along the stripes so a match is unique along the line.
+        const float s = along_x ? static_cast<float>(x) - shift_px : static_cast<float>(y);
+        const float slow = static_cast<float>(x);
+        img.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(128 + 60 * std::sin(s * 2 * M_PI / 16) + 40 * std::sin(slow * 2 * M_PI / 97));
+      }
+    return img;
+  };
+  // Pure sideways translation: epipolar lines are horizontal (along x).
+  const SE3 T_th(Eigen::Quaterniond::Identity(), Vec3(-0.1, 0, 0));
+  EpipolarOptions eo;
+  eo.min_quality = 1.0;  // stripes repeat: only the interval is under test here
+  for (bool along_x : {true, false}) {
+    const ImagePyramid host(stripes(along_x, 0.f), 1), target(stripes(along_x, 3.f), 1);
+    CandidatePoint c;
+    const float u = static_cast<float>(cam.width) / 2 + 4, v = static_cast<float>(cam.height) / 2 + 4;
+    initCandidate(c, host.level(0), u, v);
+    const EpipolarResult r = searchEpipolar(c, cam, target.level(0), T_th, 1.f, 0.f, eo);
+    ASSERT_NE(r.status, EpipolarStatus::OutOfImage) << (along_x ? "gradient along the line" : "edge along the line");
+    if (along_x)
+      EXPECT_NEAR(r.pixel_error, eo.pixel_error, 0.05 * eo.pixel_error);
+    else
+      EXPECT_DOUBLE_EQ(r.pixel_error, eo.max_pixel_error);
+  }
+}
