@@ -184,7 +184,7 @@ ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host,
 }
 
 BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const PinholeCamera& cam,
-                                    const BundleAdjustmentOptions& o) {
+                                    const BundleAdjustmentOptions& o, size_t targets_only) {
   BundleAdjustmentReport rep;
   const int nf = static_cast<int>(window.size());
   if (nf < 2) return rep;
@@ -199,7 +199,8 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   const int N = 8 * nv;
 
   std::vector<PRef> pts;
-  for (int h = 0; h < nf; ++h)
+  const int n_hosts = nf - static_cast<int>(std::min(targets_only, window.size()));
+  for (int h = 0; h < n_hosts; ++h)
     for (MapPoint& p : W(h).points)
       if (!p.outlier) pts.push_back({h, &p});
   rep.points = static_cast<int>(pts.size());

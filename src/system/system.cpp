@@ -370,9 +370,10 @@ void System::optimiseWindow() {
     k->fixed = true;
     win.push_back(k);
   }
-  // Anchors: the newest keyframes that left the window (and are not covisible ones), fixed, with
-  // their points: the scale of the window is held by several fixed poses spread over the path
-  // just behind it, as DSM keeps old keyframes as fixed targets of the window's points.
+  // Anchors: the newest keyframes that left the window (and are not covisible ones), fixed, as
+  // targets of the window's points only (their own points stay out, as DSM keeps old keyframes
+  // as fixed targets): the window's scale is held by several fixed poses along the path just
+  // behind it. (With their points in the BA too: KITTI backwards worse, and slower.)
   int n_anchor = 0;
   for (size_t i = map_.size(); i-- > 0 && n_anchor < options_.anchor_keyframes;) {
     Keyframe& k = map_.keyframe(i);
@@ -386,7 +387,7 @@ void System::optimiseWindow() {
     if (k->dormant()) k->pyramid = ImagePyramid(k->image, options_.tracker.levels);  // re-enters the window
     k->last_used = map_.size();
   }
-  const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba);
+  const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba, static_cast<size_t>(n_anchor));
   spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes", win.size(),
                 rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations, rep.passes);
   // Remove outlier points from the window keyframes.

@@ -69,8 +69,9 @@ ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host,
                                         const PinholeCamera& cam, const BundleAdjustmentOptions& options);
 
 /// Optimises the keyframes in `window` (those with fixed == true keep their pose and light) and
-/// the points they host. Every keyframe in `window` serves as a target for every point.
+/// the points they host. Every keyframe in `window` serves as a target for every point. The last
+/// `targets_only` keyframes of `window` (fixed ones) are targets only: their points are left out.
 BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const PinholeCamera& cam,
-                                    const BundleAdjustmentOptions& options);
+                                    const BundleAdjustmentOptions& options, size_t targets_only = 0);
 
 }  // namespace dsmloop

@@ -64,7 +64,7 @@ struct SystemOptions {
   double window_min_visible = 0.05; ///< a keyframe leaves the window when less of it is visible in the newest
   int covisible_keyframes = 2;      ///< older keyframes of the map added to the window when covisible (LMCW)
   double covisible_min_ratio = 0.3; ///< share of an old keyframe's points seen by the newest one
-  int anchor_keyframes = 3;         ///< newest keyframes that left the window added to the BA, fixed (scale anchor)
+  int anchor_keyframes = 3;         ///< newest keyframes that left the window added to the BA as fixed targets (scale anchor)
   int active_points = 2000;         ///< active points wanted in the window
   double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
   int activate_min_traces = 2;      ///< ... and it has been found in at least this many keyframes
