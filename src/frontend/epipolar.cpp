@@ -130,14 +130,15 @@ EpipolarResult searchEpipolar(const CandidatePoint& c, const PinholeCamera& cam,
   };
   const double rho = rhoAt(uv);
   // Uncertainty along the line: the pattern locates the match well along the line only as far
-  // as its gradients point along it. With a = d^T G d and b = n^T G n (G the host's gradient
-  // structure, d the line direction, n its normal) the error grows as (a + b) / a: pixel_error
-  // for gradients along the line, up to max_pixel_error for an edge that runs along it (as DSO
-  // bounds it; the host's gradient directions stand for the target's, rotations being small).
+  // as its gradients point along it. With a = d^T G d (G the host's gradient structure, d the
+  // unit line direction) and a + b = trace G (b the part across the line) the error grows as
+  // (a + b) / a: pixel_error for gradients along the line, up to max_pixel_error for an edge that
+  // runs along it (as DSO bounds it; the host's gradient directions stand for the target's,
+  // rotations being small).
   const double ga = c.gxx * dir.x() * dir.x() + 2 * c.gxy * dir.x() * dir.y() + c.gyy * dir.y() * dir.y();
-  const double gb = c.gxx * dir.y() * dir.y() - 2 * c.gxy * dir.x() * dir.y() + c.gyy * dir.x() * dir.x();
+  const double trace_g = static_cast<double>(c.gxx) + c.gyy;
   double e_px = opt.max_pixel_error;
-  if (ga > 1e-9) e_px = std::min(opt.max_pixel_error, opt.pixel_error * 0.5 * (1.0 + (ga + gb) / ga));
+  if (ga > 1e-9) e_px = std::min(opt.max_pixel_error, opt.pixel_error * 0.5 * (1.0 + trace_g / ga));
   res.pixel_error = static_cast<float>(e_px);
   double r1 = rhoAt(uv - e_px * dir), r2 = rhoAt(uv + e_px * dir);
   if (r1 > r2) std::swap(r1, r2);
