@@ -154,11 +154,21 @@ constexpr size_t kChunk = 256;  // fixed chunks: the sums do not depend on threa
 
 ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host, const Keyframe& target,
                                         const PinholeCamera& cam, const BundleAdjustmentOptions& o) {
+  return observationJacobian(p, p.idepth, host, host.T_world_cam, host.light, target, target.T_world_cam, target.light,
+                             cam, o);
+}
+
+ObservationJacobian observationJacobian(const MapPoint& point, double idepth, const Keyframe& host, const SE3& T_world_host,
+                                        const AffineLight& light_host, const Keyframe& target, const SE3& T_world_target,
+                                        const AffineLight& light_target, const PinholeCamera& cam,
+                                        const BundleAdjustmentOptions& o) {
   // The same state, pair pose and evalObs as bundleAdjust; the per-pixel rows are expanded from
   // evalObs's reduced form J_k = M * z_k with z_k as evalObs builds it.
   ObservationJacobian out;
-  const FrameState fh{host.T_world_cam.inverse(), host.light.a, host.light.b};
-  const FrameState ft{target.T_world_cam.inverse(), target.light.a, target.light.b};
+  MapPoint p = point;
+  p.idepth = static_cast<float>(idepth);
+  const FrameState fh{T_world_host.inverse(), light_host.a, light_host.b};
+  const FrameState ft{T_world_target.inverse(), light_target.a, light_target.b};
   const SE3 T_th = ft.T_cw * fh.T_cw.inverse();
   const PairPose pp{T_th.rotation(), T_th.translation()};
   ObsLin ol;
@@ -166,6 +176,7 @@ ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host,
   out.valid = true;
   out.energy = ol.energy;
   out.sum_sq = ol.sum_sq;
+  const double c2 = o.gradient_weight_c * o.gradient_weight_c;
   const Vec3 pt = pp.R * cam.unproject(Vec2(p.u, p.v)) + pp.t * static_cast<double>(p.idepth);
   const double u = cam.fx * pt.x() / pt.z() + cam.cx, v = cam.fy * pt.y() / pt.z() + cam.cy;
   const PyramidLevel& L = target.pyramid.level(0);
@@ -175,6 +186,7 @@ ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host,
     const Eigen::Vector3f d = interpolateDI(L.data(), static_cast<float>(u) + kPattern[k][0], static_cast<float>(v) + kPattern[k][1], L.width);
     const double Ih = p.intensity[static_cast<size_t>(k)];
     out.residuals[k] = d[0] - ft.b - alpha * (Ih - fh.b);
+    out.grad_weight[k] = c2 / (c2 + static_cast<double>(d[1]) * d[1] + static_cast<double>(d[2]) * d[2]);
     const Vec4d z(d[1], d[2], -alpha * (Ih - fh.b), 1.0);
     out.J_target.row(k) = (ol.Mt * z).transpose();
     out.J_host.row(k) = out.J_target.row(k) * A;
@@ -343,6 +355,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   rep.residuals = cur.n;
   rep.initial_rms = rmsOf(cur);
   rep.final_rms = rep.initial_rms;
+  rep.initial_energy = rep.final_energy = cur.energy;
   double lambda = 1e-4;
   for (int it = 0; it < o.iterations; ++it) {
     Eigen::MatrixXd H = cur.H;
@@ -409,6 +422,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
         idepth = std::move(idn);
         cur = std::move(trial);
         rep.final_rms = rmsOf(cur);
+        rep.final_energy = cur.energy;
         lambda = std::max(lambda * 0.5, 1e-7);
         if (rel < o.min_relative_decrease) it = o.iterations;  // converged
       } else {

@@ -387,6 +387,7 @@ void System::optimiseWindow() {
     if (k->dormant()) k->pyramid = ImagePyramid(k->image, options_.tracker.levels);  // re-enters the window
     k->last_used = map_.size();
   }
+  if (ba_hook_) ba_hook_(win, static_cast<size_t>(n_anchor));
   const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba, static_cast<size_t>(n_anchor));
   spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes", win.size(),
                 rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations, rep.passes);

@@ -1,6 +1,7 @@
 // Photometric BA: the per-observation Jacobians against numeric differentiation, and a small
 // bundle adjustment on rendered keyframes with perturbed depths and pose.
 #include "dsmloop/mapping/photometric_ba.h"
+#include "dsmloop/mapping/photometric_ba_ceres.h"
 
 #include <gtest/gtest.h>
 
@@ -359,4 +360,37 @@ TEST(PhotometricBA, NothingToDoWithoutAFreeKeyframe) {
   EXPECT_EQ(rep.iterations, 0);
   EXPECT_EQ(s.kfs[0]->points[0].idepth, id0);
   EXPECT_EQ(bundleAdjust({s.kfs[0].get()}, odo_test::camera(), BundleAdjustmentOptions{}).iterations, 0);
+}
+
+// The Ceres formulation (bench/ba_solver_bench.cpp compares the solvers) is the same problem: the
+// same energy at the start, and it refines the perturbed keyframe as the hand-written BA does.
+TEST(PhotometricBA, CeresSolvesTheSameProblem) {
+  const SE3 pose_error = odo_test::motion(0.004, -0.003, 0.005, 0.1 * kDeg, -0.15 * kDeg, 0.1 * kDeg);
+  BASetup own = baSetup(0.08, pose_error);
+  BASetup cer = baSetup(0.08, pose_error);
+  BundleAdjustmentOptions o;
+  o.iterations = 10;
+  std::vector<Keyframe*> w_own, w_cer;
+  for (auto& k : own.kfs) w_own.push_back(k.get());
+  for (auto& k : cer.kfs) w_cer.push_back(k.get());
+  const BundleAdjustmentReport r_own = bundleAdjust(w_own, odo_test::camera(), o);
+  CeresBundleAdjustmentOptions co;
+  co.function_tolerance = 1e-9;  // all 10 iterations, as the hand-written one takes here
+  const BundleAdjustmentReport r_cer = bundleAdjustCeres(w_cer, odo_test::camera(), o, 0, co);
+  const auto err = [](const BASetup& s) { return (s.truth[1].inverse() * s.kfs[1]->T_world_cam).translation().norm(); };
+  std::printf("own: E %.6g -> %.6g, %d iterations, %.2f mm; ceres: E %.6g -> %.6g, %d iterations, %.2f mm (from %.2f mm)\n",
+              r_own.initial_energy, r_own.final_energy, r_own.iterations, 1e3 * err(own), r_cer.initial_energy,
+              r_cer.final_energy, r_cer.iterations, 1e3 * err(cer),
+              1e3 * pose_error.translation().norm());
+  EXPECT_NEAR(r_cer.initial_energy, r_own.initial_energy, 1e-9 * r_own.initial_energy);
+  EXPECT_EQ(r_cer.residuals, r_own.residuals);
+  EXPECT_LT(r_cer.final_energy, 0.9 * r_cer.initial_energy);
+  // Different steps (IRLS Gauss-Newton against LM on the exact square-root Huber Jacobian) on a
+  // non-convex problem: final energies within a few percent (here 122.1k and 125.5k from 1667k).
+  EXPECT_NEAR(r_cer.final_energy, r_own.final_energy, 0.05 * r_own.final_energy);
+  EXPECT_LT(err(cer), 2.5e-3);
+  EXPECT_LT(err(own), 2.5e-3);
+  // The fixed keyframes keep their pose.
+  EXPECT_LT((cer.kfs[0]->T_world_cam.inverse() * cer.truth[0]).log().norm(), 1e-12);
+  EXPECT_LT((cer.kfs[2]->T_world_cam.inverse() * cer.truth[2]).log().norm(), 1e-12);
 }

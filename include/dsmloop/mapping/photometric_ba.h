@@ -42,6 +42,9 @@ struct BundleAdjustmentOptions {
 struct BundleAdjustmentReport {
   int iterations = 0;
   double initial_rms = 0, final_rms = 0;
+  /// The minimised energy (robust, gradient-weighted, with the affine priors) over the
+  /// observations kept at the initial state, at the start and at the end.
+  double initial_energy = 0, final_energy = 0;
   int residuals = 0;
   int points = 0;
   int outliers_removed = 0;
@@ -59,6 +62,7 @@ struct ObservationJacobian {
   double residuals[kPatternSize] = {};
   double energy = 0;  ///< the BA's (Huber, gradient-weighted) energy of the observation
   double sum_sq = 0;  ///< sum of squared residuals, as the BA computes it
+  double grad_weight[kPatternSize] = {};  ///< the gradient-dependent weight of each residual
   Eigen::Matrix<double, kPatternSize, 8> J_host = Eigen::Matrix<double, kPatternSize, 8>::Zero();
   Eigen::Matrix<double, kPatternSize, 8> J_target = Eigen::Matrix<double, kPatternSize, 8>::Zero();
   Eigen::Matrix<double, kPatternSize, 1> J_idepth = Eigen::Matrix<double, kPatternSize, 1>::Zero();
@@ -67,6 +71,12 @@ struct ObservationJacobian {
 /// The BA's linearisation of one observation at the keyframes' current poses and light.
 ObservationJacobian observationJacobian(const MapPoint& p, const Keyframe& host, const Keyframe& target,
                                         const PinholeCamera& cam, const BundleAdjustmentOptions& options);
+/// The same at given states: the host's and target's poses and light, and the point's inverse
+/// depth (the images and exposures are the keyframes').
+ObservationJacobian observationJacobian(const MapPoint& p, double idepth, const Keyframe& host, const SE3& T_world_host,
+                                        const AffineLight& light_host, const Keyframe& target, const SE3& T_world_target,
+                                        const AffineLight& light_target, const PinholeCamera& cam,
+                                        const BundleAdjustmentOptions& options);
 
 /// Optimises the keyframes in `window` (those with fixed == true keep their pose and light) and
 /// the points they host. Every keyframe in `window` serves as a target for every point. The last

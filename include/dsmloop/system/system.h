@@ -4,6 +4,7 @@
 // triggers candidate depth search, point activation and windowed photometric bundle adjustment.
 #include <condition_variable>
 #include <deque>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -130,6 +131,11 @@ class System {
   const KeyframeDatabase& database() const { return database_; }
   /// Waits for the mapping thread to finish its work; call before reading the results.
   void finish();
+  /// For benchmarks: called (in the mapping thread) just before each window BA with its
+  /// keyframes (window, covisible, anchors) and how many of the last ones host no points in it.
+  /// The hook may change the keyframes only if it restores them.
+  using BundleAdjustmentHook = std::function<void(const std::vector<Keyframe*>& keyframes, size_t targets_only)>;
+  void setBundleAdjustmentHook(BundleAdjustmentHook hook) { ba_hook_ = std::move(hook); }
 
   const Map& map() const { return map_; }
   const std::vector<FrameRecord>& frames() const { return frames_; }
@@ -222,6 +228,7 @@ class System {
   int cell_size_ = 0;
   std::vector<Keyframe*> window_;  ///< active window of the current segment, by id
   const Vocabulary* vocabulary_ = nullptr;
+  BundleAdjustmentHook ba_hook_;
   KeyframeDatabase database_;
   void addToPlaceDatabase(Keyframe& kf, const std::vector<Keyframe*>& window_and_covisible);
 };
