@@ -4,6 +4,7 @@
 
 #include <Eigen/Cholesky>
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 namespace dsmloop {
@@ -44,9 +45,11 @@ struct PairPose {
   Vec3 t;
 };
 
-bool evalObs(const MapPoint& p, const Keyframe& host, const Keyframe& target, const FrameState& fh,
-             const FrameState& ft, const PairPose& pp, const PinholeCamera& cam, const BundleAdjustmentOptions& o, bool lin,
-             ObsLin* out) {
+// One observation at a pyramid level: `cam` is the level-0 camera (the point's ray), `camL` and
+// `L` the target's level, `host_i` the host's pattern intensities at that level.
+bool evalObs(const MapPoint& p, const float* host_i, const Keyframe& host, const Keyframe& target, const FrameState& fh,
+             const FrameState& ft, const PairPose& pp, const PinholeCamera& cam, const PinholeCamera& camL,
+             const PyramidLevel& L, const BundleAdjustmentOptions& o, bool lin, ObsLin* out) {
   const Mat3& R = pp.R;
   const Vec3& t = pp.t;
   const Vec3 ray = cam.unproject(Vec2(p.u, p.v));
@@ -54,8 +57,7 @@ bool evalObs(const MapPoint& p, const Keyframe& host, const Keyframe& target, co
   const Vec3 pt = R * ray + t * rho;  // = rho * p_t
   if (pt.z() <= 1e-6) return false;
   const double iz = 1.0 / pt.z();
-  const double u = cam.fx * pt.x() * iz + cam.cx, v = cam.fy * pt.y() * iz + cam.cy;
-  const PyramidLevel& L = target.pyramid.level(0);
+  const double u = camL.fx * pt.x() * iz + camL.cx, v = camL.fy * pt.y() * iz + camL.cy;
   if (!(u > 3 && v > 3 && u < L.width - 4 && v < L.height - 4)) return false;
   const double alpha = pairAlpha(fh, ft, host, target);
   const double c2 = o.gradient_weight_c * o.gradient_weight_c;
@@ -69,7 +71,7 @@ bool evalObs(const MapPoint& p, const Keyframe& host, const Keyframe& target, co
   }
   for (int k = 0; k < kPatternSize; ++k) {
     const Eigen::Vector3f d = interpolateDI(L.data(), fu + kPattern[k][0], fv + kPattern[k][1], L.width);
-    const double Ih = p.intensity[static_cast<size_t>(k)];
+    const double Ih = host_i[k];
     const double r = d[0] - ft.b - alpha * (Ih - fh.b);
     const double g2 = static_cast<double>(d[1]) * d[1] + static_cast<double>(d[2]) * d[2];
     const double wg = c2 / (c2 + g2);
@@ -88,7 +90,7 @@ bool evalObs(const MapPoint& p, const Keyframe& host, const Keyframe& target, co
   const double X = pt.x() * iz, Y = pt.y() * iz;
   const double idz = rho * iz;  // 1 / z_t
   Eigen::Matrix<double, 2, 3> Jproj;
-  Jproj << cam.fx * idz, 0, -cam.fx * X * idz, 0, cam.fy * idz, -cam.fy * Y * idz;
+  Jproj << camL.fx * idz, 0, -camL.fx * X * idz, 0, camL.fy * idz, -camL.fy * Y * idz;
   const Vec3 p_t = pt / rho;
   Eigen::Matrix<double, 3, 6> dpt_dt;
   dpt_dt.leftCols<3>().setIdentity();
@@ -123,11 +125,11 @@ Mat8 hostFromTarget(const PairPose& pp, double alpha) {
 // Starts loading the target image rows an observation will sample (rows v-2..v+3 of the DSO
 // pattern with its bilinear neighbours). Sampling the targets is latency-bound: the loads of the
 // next point are issued while the current one is computed.
-inline void prefetchObs(const MapPoint& p, const Keyframe& target, const PairPose& pp, const PinholeCamera& cam) {
+inline void prefetchObs(const MapPoint& p, const PairPose& pp, const PinholeCamera& cam, const PinholeCamera& camL,
+                        const PyramidLevel& L) {
   const Vec3 pt = pp.R * cam.unproject(Vec2(p.u, p.v)) + pp.t * static_cast<double>(p.idepth);
   if (pt.z() <= 1e-6) return;
-  const double u = cam.fx * pt.x() / pt.z() + cam.cx, v = cam.fy * pt.y() / pt.z() + cam.cy;
-  const PyramidLevel& L = target.pyramid.level(0);
+  const double u = camL.fx * pt.x() / pt.z() + camL.cx, v = camL.fy * pt.y() / pt.z() + camL.cy;
   if (!(u > 3 && v > 3 && u < L.width - 4 && v < L.height - 4)) return;
   const Eigen::Vector3f* base = L.data();
   const int iu = static_cast<int>(u), iv = static_cast<int>(v);
@@ -172,7 +174,7 @@ ObservationJacobian observationJacobian(const MapPoint& point, double idepth, co
   const SE3 T_th = ft.T_cw * fh.T_cw.inverse();
   const PairPose pp{T_th.rotation(), T_th.translation()};
   ObsLin ol;
-  if (!evalObs(p, host, target, fh, ft, pp, cam, o, true, &ol)) return out;
+  if (!evalObs(p, p.intensity.data(), host, target, fh, ft, pp, cam, cam, target.pyramid.level(0), o, true, &ol)) return out;
   out.valid = true;
   out.energy = ol.energy;
   out.sum_sq = ol.sum_sq;
@@ -224,6 +226,33 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   // with a large residual there are outliers for the whole call).
   std::vector<std::vector<char>> active(np, std::vector<char>(static_cast<size_t>(nf), 0));
 
+  // Coarse to fine (DSM): the levels above 0 first, each with its own observation mask, on the
+  // host intensities and target images of that level.
+  int top = o.coarse_levels;
+  for (int i = 0; i < nf; ++i) top = std::min(top, W(i).pyramid.levels() - 1);
+  top = std::max(top, 0);
+  int level = 0;
+  PinholeCamera camL = cam;
+  std::vector<std::array<float, kPatternSize>> hostI(np);
+  auto setLevel = [&](int l) {
+    level = l;
+    camL = cam.scaled(l);
+    const float sc = 1.0f / static_cast<float>(1 << l);
+    for (size_t i = 0; i < np; ++i) {
+      const MapPoint& p = *pts[i].p;
+      if (l == 0) {
+        hostI[i] = p.intensity;
+        continue;
+      }
+      const PyramidLevel& H = W(pts[i].host).pyramid.level(l);
+      const float ul = (p.u + 0.5f) * sc - 0.5f, vl = (p.v + 0.5f) * sc - 0.5f;
+      for (int k = 0; k < kPatternSize; ++k) {
+        const float x = std::clamp(ul + static_cast<float>(kPattern[k][0]), 0.f, static_cast<float>(H.width) - 2.f);
+        const float y = std::clamp(vl + static_cast<float>(kPattern[k][1]), 0.f, static_cast<float>(H.height) - 2.f);
+        hostI[i][static_cast<size_t>(k)] = interpolateDI(H.data(), x, y, H.width)[0];
+      }
+    }
+  };
   // One pass over all observations at a state gives everything an LM step needs: the energy,
   // the frame system, the depth terms per point, and each point's agreement counts
   // for the outlier decision. The memory traffic of sampling the target images dominates the
@@ -270,7 +299,8 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
           q.idepth = ids[i + 1];
           const int hq = pts[i + 1].host;
           for (int t = 0; t < nf; ++t)
-            if (t != hq && (set_mask || active[i + 1][static_cast<size_t>(t)])) prefetchObs(q, W(t), pair[static_cast<size_t>(t * nf + hq)], cam);
+            if (t != hq && (set_mask || active[i + 1][static_cast<size_t>(t)]))
+              prefetchObs(q, pair[static_cast<size_t>(t * nf + hq)], cam, camL, W(t).pyramid.level(level));
         }
         PointLin& pl = P.plin[i];
         Vec8 Jhd_sum = Vec8::Zero();
@@ -279,13 +309,15 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
           char& act = active[i][static_cast<size_t>(t)];
           if (!set_mask && !act) {
             // Not part of the problem, but counted for the outlier decision.
-            if (evalObs(p, W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)], cam, o, false, &ol)) {
+            if (evalObs(p, hostI[i].data(), W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)],
+                        cam, camL, W(t).pyramid.level(level), o, false, &ol)) {
               ++P.seen[i];
               if (ol.energy <= o.outlier_rms * o.outlier_rms * ol.n) ++P.good[i];
             }
             continue;
           }
-          if (!evalObs(p, W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)], cam, o, true, &ol)) {
+          if (!evalObs(p, hostI[i].data(), W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)],
+                       cam, camL, W(t).pyramid.level(level), o, true, &ol)) {
             if (act) Ec[c] += o.outlier_rms * o.outlier_rms * kPatternSize;  // left the image: a constant penalty
             continue;
           }
@@ -351,86 +383,95 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   auto rmsOf = [](const Pass& P) { return P.n ? std::sqrt(P.sum_sq / P.n) : 0.0; };
 
   Pass cur;
-  evaluate(st, idepth, true, cur);
-  rep.residuals = cur.n;
-  rep.initial_rms = rmsOf(cur);
-  rep.final_rms = rep.initial_rms;
-  rep.initial_energy = rep.final_energy = cur.energy;
-  double lambda = 1e-4;
-  for (int it = 0; it < o.iterations; ++it) {
-    Eigen::MatrixXd H = cur.H;
-    Eigen::VectorXd g = cur.g;
-    for (int f = 0; f < nf; ++f) {
-      const int vf = var[static_cast<size_t>(f)];
-      if (vf < 0) continue;
-      H(8 * vf + 6, 8 * vf + 6) += o.affine_prior_a;
-      H(8 * vf + 7, 8 * vf + 7) += o.affine_prior_b;
-      g[8 * vf + 6] += o.affine_prior_a * st[static_cast<size_t>(f)].a;
-      g[8 * vf + 7] += o.affine_prior_b * st[static_cast<size_t>(f)].b;
+  for (int lvl = top; lvl >= 0; --lvl) {
+    setLevel(lvl);
+    if (lvl < top)
+      for (auto& a : active) std::fill(a.begin(), a.end(), 0);
+    evaluate(st, idepth, true, cur);
+    if (lvl == top) {
+      rep.initial_rms = rmsOf(cur);
+      rep.initial_energy = cur.energy;
     }
-    bool accepted = false;
-    // Damping retries: several on the first iteration; later a rejected step means the window is
-    // converged as far as this linearisation can take it.
-    const int attempts = it == 0 ? 5 : o.later_attempts;
-    for (int attempt = 0; attempt < attempts && !accepted; ++attempt) {
-      // Schur complement of the depths (per chunk, summed in order).
-      std::vector<Eigen::MatrixXd> Sc(nchunks, Eigen::MatrixXd::Zero(N, N));
-      std::vector<Eigen::VectorXd> sc(nchunks, Eigen::VectorXd::Zero(N));
-      tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
-        for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
-          const PointLin& pl = cur.plin[i];
-          if (pl.Hdd < 1e-10) continue;
-          const double hd = pl.Hdd * (1.0 + lambda);
-          for (const auto& [fa, va] : pl.Hfd) {
-            sc[c].segment<8>(8 * fa).noalias() += va * (pl.bd / hd);
-            for (const auto& [fb, vb] : pl.Hfd) Sc[c].block<8, 8>(8 * fa, 8 * fb).noalias() += va * (vb.transpose() / hd);
-          }
-        }
-      });
-      Eigen::MatrixXd Hs = H;
-      Eigen::VectorXd gs = g;
-      for (size_t c = 0; c < nchunks; ++c) { Hs -= Sc[c]; gs -= sc[c]; }
-      for (int k = 0; k < N; ++k) Hs(k, k) += lambda * H(k, k) + 1e-9;
-      const Eigen::VectorXd dx = -Hs.ldlt().solve(gs);
-      if (!dx.allFinite()) { lambda *= 10; continue; }
-      std::vector<FrameState> st_new = st;
+    rep.residuals = cur.n;
+    rep.final_rms = rmsOf(cur);
+    rep.final_energy = cur.energy;
+    double lambda = 1e-4;
+    const int iterations = lvl == 0 ? o.iterations : o.coarse_iterations;
+    for (int it = 0; it < iterations; ++it) {
+      Eigen::MatrixXd H = cur.H;
+      Eigen::VectorXd g = cur.g;
       for (int f = 0; f < nf; ++f) {
         const int vf = var[static_cast<size_t>(f)];
         if (vf < 0) continue;
-        st_new[static_cast<size_t>(f)].T_cw = SE3::exp(dx.segment<6>(8 * vf)) * st[static_cast<size_t>(f)].T_cw;
-        st_new[static_cast<size_t>(f)].a += dx[8 * vf + 6];
-        st_new[static_cast<size_t>(f)].b += dx[8 * vf + 7];
+        H(8 * vf + 6, 8 * vf + 6) += o.affine_prior_a;
+        H(8 * vf + 7, 8 * vf + 7) += o.affine_prior_b;
+        g[8 * vf + 6] += o.affine_prior_a * st[static_cast<size_t>(f)].a;
+        g[8 * vf + 7] += o.affine_prior_b * st[static_cast<size_t>(f)].b;
       }
-      std::vector<float> idn(np);
-      for (size_t i = 0; i < np; ++i) {
-        const PointLin& pl = cur.plin[i];
-        double nid = idepth[i];
-        if (pl.Hdd >= 1e-10) {
-          double s = pl.bd;
-          for (const auto& [fa, va] : pl.Hfd) s += va.dot(dx.segment<8>(8 * fa));
-          nid += -s / (pl.Hdd * (1.0 + lambda));
+      bool accepted = false;
+      // Damping retries: several on the first iteration; later a rejected step means the window is
+      // converged as far as this linearisation can take it.
+      const int attempts = it == 0 ? 5 : o.later_attempts;
+      for (int attempt = 0; attempt < attempts && !accepted; ++attempt) {
+        // Schur complement of the depths (per chunk, summed in order).
+        std::vector<Eigen::MatrixXd> Sc(nchunks, Eigen::MatrixXd::Zero(N, N));
+        std::vector<Eigen::VectorXd> sc(nchunks, Eigen::VectorXd::Zero(N));
+        tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
+          for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
+            const PointLin& pl = cur.plin[i];
+            if (pl.Hdd < 1e-10) continue;
+            const double hd = pl.Hdd * (1.0 + lambda);
+            for (const auto& [fa, va] : pl.Hfd) {
+              sc[c].segment<8>(8 * fa).noalias() += va * (pl.bd / hd);
+              for (const auto& [fb, vb] : pl.Hfd) Sc[c].block<8, 8>(8 * fa, 8 * fb).noalias() += va * (vb.transpose() / hd);
+            }
+          }
+        });
+        Eigen::MatrixXd Hs = H;
+        Eigen::VectorXd gs = g;
+        for (size_t c = 0; c < nchunks; ++c) { Hs -= Sc[c]; gs -= sc[c]; }
+        for (int k = 0; k < N; ++k) Hs(k, k) += lambda * H(k, k) + 1e-9;
+        const Eigen::VectorXd dx = -Hs.ldlt().solve(gs);
+        if (!dx.allFinite()) { lambda *= 10; continue; }
+        std::vector<FrameState> st_new = st;
+        for (int f = 0; f < nf; ++f) {
+          const int vf = var[static_cast<size_t>(f)];
+          if (vf < 0) continue;
+          st_new[static_cast<size_t>(f)].T_cw = SE3::exp(dx.segment<6>(8 * vf)) * st[static_cast<size_t>(f)].T_cw;
+          st_new[static_cast<size_t>(f)].a += dx[8 * vf + 6];
+          st_new[static_cast<size_t>(f)].b += dx[8 * vf + 7];
         }
-        if (!(nid > 1e-4)) nid = std::max(1e-4, 0.5 * static_cast<double>(idepth[i]));
-        idn[i] = static_cast<float>(nid);
+        std::vector<float> idn(np);
+        for (size_t i = 0; i < np; ++i) {
+          const PointLin& pl = cur.plin[i];
+          double nid = idepth[i];
+          if (pl.Hdd >= 1e-10) {
+            double s = pl.bd;
+            for (const auto& [fa, va] : pl.Hfd) s += va.dot(dx.segment<8>(8 * fa));
+            nid += -s / (pl.Hdd * (1.0 + lambda));
+          }
+          if (!(nid > 1e-4)) nid = std::max(1e-4, 0.5 * static_cast<double>(idepth[i]));
+          idn[i] = static_cast<float>(nid);
+        }
+        Pass trial;
+        evaluate(st_new, idn, false, trial);
+        if (trial.energy < cur.energy) {
+          accepted = true;
+          const double rel = (cur.energy - trial.energy) / std::max(cur.energy, 1e-12);
+          st = std::move(st_new);
+          idepth = std::move(idn);
+          cur = std::move(trial);
+          rep.final_rms = rmsOf(cur);
+          rep.final_energy = cur.energy;
+          lambda = std::max(lambda * 0.5, 1e-7);
+          if (rel < o.min_relative_decrease) it = iterations;  // converged
+        } else {
+          lambda *= 4;
+        }
       }
-      Pass trial;
-      evaluate(st_new, idn, false, trial);
-      if (trial.energy < cur.energy) {
-        accepted = true;
-        const double rel = (cur.energy - trial.energy) / std::max(cur.energy, 1e-12);
-        st = std::move(st_new);
-        idepth = std::move(idn);
-        cur = std::move(trial);
-        rep.final_rms = rmsOf(cur);
-        rep.final_energy = cur.energy;
-        lambda = std::max(lambda * 0.5, 1e-7);
-        if (rel < o.min_relative_decrease) it = o.iterations;  // converged
-      } else {
-        lambda *= 4;
-      }
+      if (lvl == 0) rep.iterations = std::min(it + 1, iterations);
+      if (!accepted) break;
     }
-    rep.iterations = std::min(it + 1, o.iterations);
-    if (!accepted) break;
   }
   for (int f = 0; f < nf; ++f) {
     if (var[static_cast<size_t>(f)] < 0) continue;

@@ -235,7 +235,7 @@ std::vector<Eigen::Vector2i> gridPoints(const PyramidLevel& L, int cell, int bor
 // Three keyframes 4 cm apart sideways (and 2 cm forward for the last); 0 and 2 fixed at the truth
 // (that fixes the gauge and the scale), 1 free with a perturbed pose. Points hosted by 0 and 1
 // with the true inverse depth times (1 + N(0, depth_noise)).
-BASetup baSetup(double depth_noise, const SE3& pose_error) {
+BASetup baSetup(double depth_noise, const SE3& pose_error, int levels = 2) {
   BASetup s;
   const PinholeCamera cam = odo_test::camera();
   const SE3 base = odo_test::basePose();
@@ -246,7 +246,7 @@ BASetup baSetup(double depth_noise, const SE3& pose_error) {
     auto kf = std::make_unique<Keyframe>();
     kf->id = static_cast<int>(i);
     const auto f = odo_test::synth().renderAt(s.truth[i]);
-    kf->pyramid = ImagePyramid(f.image, 2);
+    kf->pyramid = ImagePyramid(f.image, levels);
     kf->T_world_cam = s.truth[i];
     kf->fixed = i != 1;
     std::vector<float> tid;
@@ -393,4 +393,33 @@ TEST(PhotometricBA, CeresSolvesTheSameProblem) {
   // The fixed keyframes keep their pose.
   EXPECT_LT((cer.kfs[0]->T_world_cam.inverse() * cer.truth[0]).log().norm(), 1e-12);
   EXPECT_LT((cer.kfs[2]->T_world_cam.inverse() * cer.truth[2]).log().norm(), 1e-12);
+}
+
+// Coarse to fine (DSM): from a pose error too large for level 0 alone, two coarser levels first
+// bring the free keyframe back.
+TEST(PhotometricBA, CoarseLevelsWidenTheConvergenceBasin) {
+  const SE3 pose_error = odo_test::motion(0.012, -0.008, 0.010, 0.6 * kDeg, -0.8 * kDeg, 0.4 * kDeg);
+  const auto run = [&](int coarse_levels, double* t_err, double* r_err) {
+    BASetup s = baSetup(0.08, pose_error, 3);
+    BundleAdjustmentOptions o;
+    o.iterations = 10;
+    o.coarse_levels = coarse_levels;
+    o.coarse_iterations = 5;
+    std::vector<Keyframe*> window;
+    for (auto& k : s.kfs) window.push_back(k.get());
+    const BundleAdjustmentReport rep = bundleAdjust(window, odo_test::camera(), o);
+    const SE3 d = s.truth[1].inverse() * s.kfs[1]->T_world_cam;
+    *t_err = d.translation().norm();
+    *r_err = d.log().tail<3>().norm() / kDeg;
+    return rep;
+  };
+  double t0, r0, t2, r2;
+  const BundleAdjustmentReport fine = run(0, &t0, &r0);
+  const BundleAdjustmentReport c2f = run(2, &t2, &r2);
+  std::printf("from %.1f mm %.2f deg: level 0 only %.2f mm %.3f deg (rms %.2f); levels 2-1-0 %.2f mm %.3f deg (rms %.2f)\n",
+              1e3 * pose_error.translation().norm(), pose_error.log().tail<3>().norm() / kDeg, 1e3 * t0, r0, fine.final_rms,
+              1e3 * t2, r2, c2f.final_rms);
+  EXPECT_LT(t2, 2.5e-3);
+  EXPECT_LT(r2, 0.05);
+  EXPECT_GT(t0, 2 * t2);
 }

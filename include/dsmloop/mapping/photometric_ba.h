@@ -2,7 +2,8 @@
 // Windowed photometric bundle adjustment: keyframe poses, affine brightness (a, b) and point
 // inverse depths, Gauss-Newton/Levenberg-Marquardt with the Schur complement on the depths.
 // Huber weights times gradient-dependent weights; observations with a large residual are dropped,
-// points seen well by no other keyframe are flagged as outliers.
+// points seen well by no other keyframe are flagged as outliers. Optionally coarse to fine (DSM):
+// a few iterations on coarser pyramid levels first (`coarse_levels`, off by default).
 #include <vector>
 
 #include "dsmloop/io/camera.h"
@@ -20,13 +21,15 @@ struct BundleAdjustmentOptions {
   double gradient_weight_c = 50.0;  ///< w = c^2 / (c^2 + |grad|^2)
   double min_relative_decrease = 1e-3;  ///< stop when a step lowers the energy by less than this share
   int later_attempts = 2;           ///< damping retries per iteration after the first (5 on the first)
+  int coarse_levels = 0;            ///< pyramid levels above 0 optimised first, coarsest first (DSM: 2)
+  int coarse_iterations = 2;        ///< LM iterations at each of those levels
 
   template <class V>
   void visit(V& v) {
     v("iterations", iterations); v("huber_px", huber_px); v("outlier_rms", outlier_rms);
     v("affine_prior_a", affine_prior_a); v("affine_prior_b", affine_prior_b);
     v("gradient_weight_c", gradient_weight_c); v("min_relative_decrease", min_relative_decrease);
-    v("later_attempts", later_attempts);
+    v("later_attempts", later_attempts); v("coarse_levels", coarse_levels); v("coarse_iterations", coarse_iterations);
   }
   void check() const {
     requireOption(iterations >= 1, "ba.iterations", "must be >= 1");
@@ -36,6 +39,8 @@ struct BundleAdjustmentOptions {
     requireOption(gradient_weight_c > 0, "ba.gradient_weight_c", "must be > 0");
     requireOption(min_relative_decrease >= 0 && min_relative_decrease < 1, "ba.min_relative_decrease", "must be in [0, 1)");
     requireOption(later_attempts >= 1 && later_attempts <= 10, "ba.later_attempts", "must be in [1, 10]");
+    requireOption(coarse_levels >= 0 && coarse_levels <= 4, "ba.coarse_levels", "must be in [0, 4]");
+    requireOption(coarse_iterations >= 1, "ba.coarse_iterations", "must be >= 1");
   }
 };
 
@@ -43,7 +48,8 @@ struct BundleAdjustmentReport {
   int iterations = 0;
   double initial_rms = 0, final_rms = 0;
   /// The minimised energy (robust, gradient-weighted, with the affine priors) over the
-  /// observations kept at the initial state, at the start and at the end.
+  /// observations kept at the initial state, at the start and at the end (with coarse levels:
+  /// initial_* at the coarsest level, final_* and residuals at level 0).
   double initial_energy = 0, final_energy = 0;
   int residuals = 0;
   int points = 0;
