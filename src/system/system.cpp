@@ -70,8 +70,15 @@ void System::adoptReference() {
     published_.reset();
   }
   Keyframe* old_ref = ref_ptr_;
-  // The motion model is re-expressed relative to the new reference.
-  const SE3 T_old_new = old_ref->T_world_cam.inverse() * up->kf->T_world_cam;
+  // The motion model is re-expressed relative to the new reference, with the poses as published
+  // (consistent with each other; the live ones may be mid-BA of the next keyframe). A previous
+  // reference that has left the window is fixed, so its live pose is stable.
+  auto published = [&](const Keyframe* k) {
+    for (const auto& [kk, T] : up->poses)
+      if (kk == k) return T;
+    return k->T_world_cam;
+  };
+  const SE3 T_old_new = published(old_ref).inverse() * published(up->kf);
   T_last_ref_ = T_last_ref_ * T_old_new;
   T_prev_ref_ = T_prev_ref_ * T_old_new;
   last_a_ = 0;
@@ -714,6 +721,7 @@ void System::mapKeyframe(KeyframeJob job) {
   up.tracker = makeTracker(kf);
   up.kf = &kf;
   up.frame_record = job.frame_record;
+  for (const Keyframe* k : window()) up.poses.push_back({k, k->T_world_cam});
   {
     std::lock_guard<std::mutex> lock(job_mutex_);
     published_ = std::move(up);

@@ -167,6 +167,9 @@ class System {
     std::unique_ptr<Tracker> tracker;
     Keyframe* kf = nullptr;
     size_t frame_record = 0;
+    /// The window's poses when it was published: the tracking thread may adopt it while the
+    /// mapper is already optimising the next keyframe's window (and writing those poses).
+    std::vector<std::pair<const Keyframe*, SE3>> poses;
   };
   void initialise(const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
   /// The mapping work for a new keyframe (mapping thread, or the caller's in deterministic mode).
