@@ -21,6 +21,12 @@ struct FrameState {
   double a, b;
 };
 
+// The gradient-dependent weight of a residual, c^2 / (c^2 + |grad|^2), from an interpolated
+// (intensity, gx, gy) sample.
+inline double gradientWeight(double c2, const Eigen::Vector3f& d) {
+  return c2 / (c2 + static_cast<double>(d[1]) * d[1] + static_cast<double>(d[2]) * d[2]);
+}
+
 // The affine gain from host to target at these states (AffineLight's, with the exposures).
 double pairAlpha(const FrameState& fh, const FrameState& ft, const Keyframe& host, const Keyframe& target) {
   return AffineLight::alpha(AffineLight{fh.a, fh.b}, AffineLight{ft.a, ft.b}, host.exposure, target.exposure);
@@ -73,8 +79,7 @@ bool evalObs(const MapPoint& p, const float* host_i, const Keyframe& host, const
     const Eigen::Vector3f d = interpolateDI(L.data(), fu + kPattern[k][0], fv + kPattern[k][1], L.width);
     const double Ih = host_i[k];
     const double r = d[0] - ft.b - alpha * (Ih - fh.b);
-    const double g2 = static_cast<double>(d[1]) * d[1] + static_cast<double>(d[2]) * d[2];
-    const double wg = c2 / (c2 + g2);
+    const double wg = gradientWeight(c2, d);
     const double ar = std::abs(r);
     const double wh = ar < o.huber_px ? 1.0 : o.huber_px / ar;
     out->energy += wg * (ar < o.huber_px ? r * r : o.huber_px * (2 * ar - o.huber_px));
@@ -188,7 +193,7 @@ ObservationJacobian observationJacobian(const MapPoint& point, double idepth, co
     const Eigen::Vector3f d = interpolateDI(L.data(), static_cast<float>(u) + kPattern[k][0], static_cast<float>(v) + kPattern[k][1], L.width);
     const double Ih = p.intensity[static_cast<size_t>(k)];
     out.residuals[k] = d[0] - ft.b - alpha * (Ih - fh.b);
-    out.grad_weight[k] = c2 / (c2 + static_cast<double>(d[1]) * d[1] + static_cast<double>(d[2]) * d[2]);
+    out.grad_weight[k] = gradientWeight(c2, d);
     const Vec4d z(d[1], d[2], -alpha * (Ih - fh.b), 1.0);
     out.J_target.row(k) = (ol.Mt * z).transpose();
     out.J_host.row(k) = out.J_target.row(k) * A;
@@ -233,17 +238,16 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   top = std::max(top, 0);
   int level = 0;
   PinholeCamera camL = cam;
-  std::vector<std::array<float, kPatternSize>> hostI(np);
+  std::vector<std::array<float, kPatternSize>> hostI;  // at a coarse level (level 0: the points' own)
+  auto hostIntensities = [&](size_t i) { return level == 0 ? pts[i].p->intensity.data() : hostI[i].data(); };
   auto setLevel = [&](int l) {
     level = l;
     camL = cam.scaled(l);
+    if (l == 0) return;
+    hostI.resize(np);
     const float sc = 1.0f / static_cast<float>(1 << l);
     for (size_t i = 0; i < np; ++i) {
       const MapPoint& p = *pts[i].p;
-      if (l == 0) {
-        hostI[i] = p.intensity;
-        continue;
-      }
       const PyramidLevel& H = W(pts[i].host).pyramid.level(l);
       const float ul = (p.u + 0.5f) * sc - 0.5f, vl = (p.v + 0.5f) * sc - 0.5f;
       for (int k = 0; k < kPatternSize; ++k) {
@@ -309,14 +313,14 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
           char& act = active[i][static_cast<size_t>(t)];
           if (!set_mask && !act) {
             // Not part of the problem, but counted for the outlier decision.
-            if (evalObs(p, hostI[i].data(), W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)],
+            if (evalObs(p, hostIntensities(i), W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)],
                         cam, camL, W(t).pyramid.level(level), o, false, &ol)) {
               ++P.seen[i];
               if (ol.energy <= o.outlier_rms * o.outlier_rms * ol.n) ++P.good[i];
             }
             continue;
           }
-          if (!evalObs(p, hostI[i].data(), W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)],
+          if (!evalObs(p, hostIntensities(i), W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)],
                        cam, camL, W(t).pyramid.level(level), o, true, &ol)) {
             if (act) Ec[c] += o.outlier_rms * o.outlier_rms * kPatternSize;  // left the image: a constant penalty
             continue;

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <deque>
 #include <memory>
 
 #include "dsmloop/geometry/manifolds.h"
@@ -137,13 +138,8 @@ BundleAdjustmentReport bundleAdjustCeres(const std::vector<Keyframe*>& window, c
     MapPoint* p;
     double idepth;
   };
-  std::vector<PointVar> vars;
+  std::deque<PointVar> vars;  // stable addresses: Ceres holds pointers to the inverse depths
   const size_t n_hosts = nf - std::min(targets_only, nf);
-  size_t n_points = 0;
-  for (size_t h = 0; h < n_hosts; ++h)
-    for (MapPoint& p : window[h]->points)
-      if (!p.outlier) ++n_points;
-  vars.reserve(n_points);
   for (size_t h = 0; h < n_hosts; ++h)
     for (MapPoint& p : window[h]->points) {
       if (p.outlier) continue;
