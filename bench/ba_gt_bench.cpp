@@ -1,18 +1,22 @@
 // Is the window BA's optimum at the ground truth? A diagnostic for datasets with ground truth.
 //
-//   ba_gt_bench DATASET [--frames N] [--every K] [--reverse] [--from F] [--to F] [--iterations I]
+//   ba_gt_bench DATASET [--frames N] [--every K] [--reverse] [--from F] [--to F] [--iterations I] [--focal]
 //
 // Runs the system (deterministic mode) over the first N frames of DATASET. At every K-th window
-// BA whose newest keyframe lies in frames [F, T] it solves the window's problem three ways from
-// the same state, restoring the state after each, then lets the system go on with its own BA:
+// BA whose newest keyframe lies in frames [F, T] it solves the window's problem from the same
+// state in three ways, restoring the state after each, then lets the system go on with its own:
 //   own  the BA as configured but with I iterations and no early stop (its own optimum);
-//   gt   every window keyframe moved to its ground-truth pose (a Sim(3) fitted to the window's
-//        estimated positions), poses held, depths re-estimated (I iterations);
-//   gt+  from there with the window's free keyframes released again (I iterations).
-// Per BA it prints the energy per residual and the residual count of each, and the summed
-// keyframe-to-keyframe rotation angle (deg) of the free keyframes against the ground truth's:
-// if gt ends lower than own, the BA sits in a local minimum; if gt+ walks away from the ground
-// truth to a lower energy, the objective itself is biased there.
+//   gt+  every window keyframe moved to the ground truth (a Sim(3) fitted to the window's
+//        estimated positions), each point's depth swept over x0.5..x2 under the capped energy,
+//        then the same BA;
+//   gtf  only the free keyframes moved to the ground truth, aligned on the fixed keyframes
+//        (which keep their estimated poses), swept and solved the same way.
+// All are compared under one energy that does not depend on the BA's observation mask: every
+// observation of every host point, capped at the outlier level, per observation. Per BA it
+// prints those energies and the summed keyframe-to-keyframe rotation (deg) of the free
+// keyframes for the ground truth, own, gt+ and gtf. gt+ lower than own: a window consistent
+// with the truth fits better; gtf lower than own: the BA misses a better optimum for its gauge.
+// --focal also solves the window from the own optimum with fx, fy scaled by 0.97..1.03.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
