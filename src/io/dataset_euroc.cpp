@@ -1,6 +1,7 @@
 // EuRoC / ASL layout: [root/]mav0/camN/{data.csv,data/,sensor.yaml},
 // mav0/state_groundtruth_estimate0/data.csv (body poses; camera = T_world_body * T_body_cam).
 #include "dataset_internal.h"
+#include "dsmloop/io/photometric.h"
 #include "dsmloop/util/error.h"
 
 namespace dsmloop::detail {
@@ -53,6 +54,12 @@ std::unique_ptr<Dataset> openEuroc(const fs::path& root, const DatasetOptions& o
   }
   checkTimestamps(ts, csv.string());
   auto ds = std::make_unique<ListDataset>("euroc", root.string(), calib, std::move(frames), options);
+  // Photometric calibration in TUM monoVO's files, when the camera folder has them (dsmloop synth
+  // writes them for its realistic sequences; EuRoC itself has none).
+  const fs::path pcalib = cam / "pcalib.txt", vignette = cam / "vignette.png";
+  if (fs::exists(pcalib) || fs::exists(vignette))
+    ds->setPhotometric(readPhotometricCalibration(fs::exists(pcalib) ? pcalib.string() : "",
+                                                  fs::exists(vignette) ? vignette.string() : "", calib.width, calib.height));
 
   const fs::path gt_csv = mav0 / "state_groundtruth_estimate0" / "data.csv";
   const fs::path gt_tum = mav0.parent_path() / "groundtruth_tum.txt";

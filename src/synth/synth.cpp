@@ -214,6 +214,13 @@ SynthResult renderDataset(const SynthOptions& options, const std::string& out_di
     y += jsonToYaml(optionsToJson(o));
     writeText(root / "synth_config.yaml", y);
   }
+  if (o.realism.gamma != 1.0) {
+    // The inverse response as TUM monoVO's pcalib.txt: the renderer writes 255 * B^(1/gamma) for
+    // the exposed irradiance B in [0, 1], so G^-1(I) = 255 * (I / 255)^gamma.
+    std::string line;
+    for (int i = 0; i < 256; ++i) line += fmt::format("{}{:.6f}", i ? " " : "", 255.0 * std::pow(i / 255.0, o.realism.gamma));
+    writeText(cam / "pcalib.txt", line + "\n");
+  }
   if (o.realism.vignetting > 0) {
     cv::Mat v = synth.renderer().vignette(o.realism.vignetting), v16;
     v.convertTo(v16, CV_16U, 65535.0);

@@ -50,10 +50,20 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   }
   FrameStreamOptions fso;
   fso.queue_capacity = config.queue_capacity;
-  fso.photometric = false;
+  fso.photometric = config.photometric;
   FrameStream stream(*ds, fso);
   const PinholeCamera cam = stream.camera();
   spdlog::info("{}: {} frames, format {}, camera {}x{} fx {:.1f}", path, ds->size(), ds->format(), cam.width, cam.height, cam.fx);
+  if (!ds->photometric().empty()) {
+    const PhotometricCalibration& pc = ds->photometric();
+    const std::string parts = std::string(pc.inverse_response.empty() ? "" : "inverse response") +
+                              (!pc.inverse_response.empty() && !pc.vignette.empty() ? " and " : "") +
+                              (pc.vignette.empty() ? "" : "vignette");
+    if (config.photometric)
+      spdlog::info("photometric calibration: {} applied", parts);
+    else
+      spdlog::info("photometric calibration: {} present, not applied (photometric: false)", parts);
+  }
   System system(cam, config.system);
   // Place recognition: the shipped vocabulary unless another file is named ("none": off).
   Vocabulary vocabulary;
@@ -89,7 +99,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
       }
     }
     cv::Mat img = f->image;
-    if (img.type() != CV_8U) img.convertTo(img, CV_8U);
+    if (img.type() != CV_8U) img.convertTo(img, CV_8U);  // irradiance: rounded, clipped to 0..255
     system.addFrame(f->index, f->t_ns, img, f->exposure_ms.value_or(0.0));
     bar.update(done, "kf " + std::to_string(system.map().size()));
   }

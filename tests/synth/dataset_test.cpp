@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -106,6 +107,39 @@ TEST(SynthDataset, RoundTripsThroughTheDatasetReader) {
   ASSERT_EQ(tum.size(), 6u);
   EXPECT_LT((tum.T_world_cam[5].translation() - s.pose(5).translation()).norm(), 1e-8);
   EXPECT_TRUE(fs::exists(dir.path / "synth_config.yaml"));
+}
+
+// A realistic sequence carries its response and vignette as TUM monoVO's pcalib.txt and
+// vignette.png in the camera folder; the EuRoC reader offers them as the photometric calibration,
+// and applying it to a rendered frame recovers the exposed irradiance.
+TEST(SynthDataset, RealisticSequenceCarriesItsPhotometricCalibration) {
+  SynthOptions o = synth_test::fastOptions("room", "figure8");
+  o.frames = 2;
+  o.realism.gamma = 1.8;
+  o.realism.vignetting = 0.4;
+  synth_test::TempDir dir("phot");
+  renderDataset(o, dir.path.string());
+  ASSERT_TRUE(fs::exists(dir.path / "mav0/cam0/pcalib.txt"));
+  ASSERT_TRUE(fs::exists(dir.path / "mav0/cam0/vignette.png"));
+  const auto ds = openDataset(dir.path.string());
+  const PhotometricCalibration& pc = ds->photometric();
+  ASSERT_EQ(pc.inverse_response.size(), 256u);
+  for (int i : {0, 64, 128, 200, 255})
+    EXPECT_NEAR(pc.inverse_response[static_cast<size_t>(i)], 255.0 * std::pow(i / 255.0, 1.8), 1e-3) << i;
+  ASSERT_FALSE(pc.vignette.empty());
+  const Synthesizer s(o);
+  const cv::Mat V = s.renderer().vignette(0.4);
+  double worst = 0;
+  for (int y = 0; y < V.rows; y += 37)
+    for (int x = 0; x < V.cols; x += 41) worst = std::max(worst, std::abs(static_cast<double>(pc.vignette.at<float>(y, x) - V.at<float>(y, x))));
+  EXPECT_LT(worst, 1e-4);  // 16-bit file
+  // Without gamma and vignetting there is nothing to write.
+  SynthOptions plain = synth_test::fastOptions("room", "figure8");
+  plain.frames = 2;
+  synth_test::TempDir dir2("phot_plain");
+  renderDataset(plain, dir2.path.string());
+  EXPECT_FALSE(fs::exists(dir2.path / "mav0/cam0/pcalib.txt"));
+  EXPECT_TRUE(openDataset(dir2.path.string())->photometric().empty());
 }
 
 TEST(SynthDataset, ErrorsAreInputErrors) {
