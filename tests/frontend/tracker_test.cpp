@@ -147,9 +147,9 @@ TEST(Tracker, WildlyWrongStartIsNotAcceptedAsGood) {
     const TrackResult res = tracker.track(cur, off * T_true, 0, 0);
     const double et = transErr(res.T_cur_ref, T_true), er = rotErrDeg(res.T_cur_ref, T_true);
     std::printf("wrong start: ok %d error %.1f mm %.2f deg rmse %.2f inliers %.3f\n", res.ok, 1e3 * et, er, res.rmse, res.inlier_ratio);
-    // It must not report a good track at the true pose: either lost, or clearly off (> 20 x the
-    // tolerances of the good case) with a much worse fit than the converged one (rmse ~5, inliers ~0.93).
-    EXPECT_TRUE(!res.ok || et > 0.02 || er > 2.0);
+    // It must call this lost (not ok), end clearly off (> 20 x the tolerances of the good case)
+    // and with a much worse fit than the converged one (rmse ~5, inliers ~0.93).
+    EXPECT_FALSE(res.ok) << "a wildly wrong start reported as a good track";
     EXPECT_TRUE(et > 0.02 || er > 2.0) << "converged from a wildly wrong start?";
     EXPECT_GT(res.rmse, 9.0);
     EXPECT_LT(res.inlier_ratio, 0.8);

@@ -9,6 +9,9 @@
 #include <fstream>
 #include <sstream>
 
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+
 #include "dsmloop/eval/eval.h"
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/synth/synth.h"
@@ -167,6 +170,58 @@ TEST_F(Pipeline, ReversedSequenceIsTracked) {
   EXPECT_GE(s.frames_tracked, 150u);
   EXPECT_LT(apeSim3(out), 0.01 * pathLength(groundTruth()));
   std::filesystem::remove_all(out);
+}
+
+// A covered lens: ten frames in the middle of the sequence are a uniform grey. Tracking must
+// report the loss, give those frames no pose, start again on the frames after them and track
+// those (each segment's trajectory good to 1 % of its own path after its own alignment).
+TEST_F(Pipeline, TrackingLossIsReportedAndRecoveredFrom) {
+  namespace fs = std::filesystem;
+  const std::string ds = tempDir("covered");
+  fs::copy(*dataset_, ds, fs::copy_options::recursive);
+  std::vector<fs::path> images;
+  for (const auto& e : fs::directory_iterator(fs::path(ds) / "mav0/cam0/data")) images.push_back(e.path());
+  std::sort(images.begin(), images.end());
+  ASSERT_EQ(images.size(), 160u);
+  const cv::Mat grey(480, 752, CV_8U, cv::Scalar(128));
+  std::vector<int64_t> covered;
+  for (size_t k = 70; k < 80; ++k) {
+    ASSERT_TRUE(cv::imwrite(images[k].string(), grey));
+    covered.push_back(std::stoll(images[k].stem().string()));
+  }
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  const std::string out = tempDir("covered_out");
+  const RunSummary s = runDataset(ds, cfg, out, false);
+  std::printf("covered lens: lost %d, %zu of %zu frames tracked, %zu keyframes\n", s.lost, s.frames_tracked, s.frames,
+              s.keyframes);
+  EXPECT_GE(s.lost, 1);
+  const Trajectory est = readTrajectory(out + "/trajectory.txt");
+  for (int64_t t : covered)
+    EXPECT_EQ(std::count(est.t_ns.begin(), est.t_ns.end(), t), 0) << "a pose for the covered frame " << t;
+  // Before the gap and after it, nearly every frame has a pose.
+  const int64_t t_gap0 = covered.front(), t_gap1 = covered.back();
+  size_t before = 0, after = 0;
+  for (int64_t t : est.t_ns) (t < t_gap0 ? before : after) += (t < t_gap0 || t > t_gap1) ? 1 : 0;
+  EXPECT_GE(before, 60u);
+  EXPECT_GE(after, 70u);
+  // Each part on its own against the ground truth.
+  const Trajectory gt = groundTruth();
+  EvalOptions eo;
+  eo.align = true;
+  eo.correct_scale = true;
+  for (int part = 0; part < 2; ++part) {
+    Trajectory e, g;
+    for (size_t i = 0; i < est.size(); ++i)
+      if ((part == 0) == (est.t_ns[i] < t_gap0)) e.push_back(est.t_ns[i], est.T_world_cam[i]);
+    for (size_t i = 0; i < gt.size(); ++i)
+      if ((part == 0) == (gt.t_ns[i] < t_gap0)) g.push_back(gt.t_ns[i], gt.T_world_cam[i]);
+    const double ape = evaluate(g, e, eo).ape.stats.rmse, len = pathLength(g);
+    std::printf("part %d: APE %.4f m over %.2f m\n", part, ape, len);
+    EXPECT_LT(ape, 0.01 * len) << "part " << part;
+  }
+  fs::remove_all(ds);
+  fs::remove_all(out);
 }
 
 }  // namespace
