@@ -138,6 +138,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   sum.keyframes = system.map().size();
   sum.points = system.map().numPoints();
   sum.lost = system.stats().lost;
+  sum.relocalisations = system.stats().relocalisations;
   sum.skipped = static_cast<int>(stream.skippedCount());
   sum.wall_s = wall;
   sum.fps = wall > 0 ? static_cast<double>(done) / wall : 0.0;
@@ -155,6 +156,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["points"] = sum.points;
   j["lost"] = sum.lost;
   j["initialisations"] = system.stats().initialisations;
+  j["relocalisations"] = sum.relocalisations;
   j["wall_s"] = sum.wall_s;
   j["fps"] = sum.fps;
   j["peak_memory_mib"] = peakMemoryMiB();

@@ -109,6 +109,21 @@ void System::skipFrame(size_t index, int64_t t_ns) {
 void System::addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms) {
   ++stats_.frames;
   const double exposure = exposure_ms > 0 ? exposure_ms : 1.0;
+  if (state_ == State::Initialising && lost_segment_ >= 0) {
+    if (++frames_since_loss_ > options_.relocalise_frames) {
+      lost_segment_ = -1;
+      reloc_candidate_.reset();
+    } else {
+      Timer t;
+      ImagePyramid pyr(image, options_.tracker.levels);
+      const bool resumed = relocalise(pyr, index);
+      timings_.add("relocalise", t.elapsedMs());
+      if (resumed) {  // this frame is tracked as usual, from the confirmed candidate
+        track(std::move(pyr), image, index, t_ns, exposure);
+        return;
+      }
+    }
+  }
   if (state_ == State::Initialising) {
     Timer t;
     initialise(image, index, t_ns, exposure);
@@ -483,6 +498,8 @@ bool System::bootstrap(const InitResult& init) {
     addToPlaceDatabase(kf1, {&kf0, &kf1});
   }
   state_ = State::Tracking;
+  lost_segment_ = -1;  // a new segment has its own map now
+  reloc_candidate_.reset();
   tracker_ = makeTracker(kf1);
   ref_ptr_ = &kf1;
   first_rmse_ = 0;
@@ -576,13 +593,88 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr) {
   return best;
 }
 
+bool System::relocalise(const ImagePyramid& pyr, size_t index) {
+  if (!tracker_ || !ref_ptr_ || ref_ptr_->segment != lost_segment_) return false;
+  // A frame after a loss is aligned to the lost reference from where the camera was last and
+  // from the last motion continued over the frames missed (and half of it). A fit is only a
+  // candidate: the next frame, tracked from it, must fit too and have moved plausibly (a
+  // resumed map that is wrong would be a silently wrong trajectory; a new segment is only a gap).
+  // The tracker's own inlier share counts the reference points that left the view (after a gap
+  // many have), so the fit is judged here: residual, a fifth of the points within the cutoff,
+  // a believable brightness change.
+  const double max_rmse = 2.5 * std::max(first_rmse_, 3.0);
+  auto fits = [&](const TrackResult& r) {
+    return r.T_cur_ref.isFinite() && r.points >= 100 && r.rmse <= max_rmse && r.inlier_ratio >= 0.2 &&
+           std::abs(r.a) < options_.tracker.max_affine_a;
+  };
+  const SE3 vel = T_last_ref_ * T_prev_ref_.inverse();
+  auto trackFrom = [&](const SE3& start, double a, double b) {
+    TrackResult r = tracker_->track(pyr, start, a, b);
+    if (r.rmse < 1e8) r = tracker_->track(pyr, r.T_cur_ref, r.a, r.b);  // a far start converges in two rounds
+    return r;
+  };
+  if (reloc_candidate_) {
+    const RelocCandidate c = *reloc_candidate_;
+    reloc_candidate_.reset();
+    if (c.index + 1 == index) {
+      const TrackResult r = trackFrom(c.T_cur_ref, c.a, c.b);
+      const SE3 step = r.T_cur_ref * c.T_cur_ref.inverse();
+      const double max_step_m = 3.0 * vel.translation().norm() + 1e-3 * (1.0 + c.T_cur_ref.translation().norm());
+      const double max_step_rad = 3.0 * so3Log(vel.quat()).norm() + 2.0 * M_PI / 180.0;
+      spdlog::debug("relocalise frame {} (confirming {}): fits {} rmse {:.2f} (max {:.2f}) step {:.4f} (max {:.4f}), {:.2f} deg (max {:.2f})",
+                    index, c.index, fits(r), r.rmse, max_rmse, step.translation().norm(), max_step_m,
+                    so3Log(step.quat()).norm() * 180 / M_PI, max_step_rad * 180 / M_PI);
+      if (fits(r) && step.translation().norm() <= max_step_m && so3Log(step.quat()).norm() <= max_step_rad) {
+        spdlog::info("relocalised at frame {} against keyframe {} ({} frames after the loss): the map goes on", c.index,
+                     ref_ptr_->id, frames_since_loss_ - 1);
+        ++stats_.relocalisations;
+        segment_ = lost_segment_;
+        lost_segment_ = -1;
+        anchor_T_world_cam_.reset();
+        state_ = State::Tracking;
+        pending_.clear();
+        before_init_.clear();
+        // The candidate frame gets its pose; the motion model goes on from the two frames.
+        if (FrameRecord* rec = recordOf(c.index); rec && !rec->tracked) {
+          rec->tracked = true;
+          rec->ref_kf = ref_ptr_->id;
+          rec->T_ref_cam = c.T_cur_ref.inverse();
+          rec->rmse = c.rmse;
+          ++stats_.frames_tracked;
+        }
+        T_prev_ref_ = c.T_cur_ref;
+        T_last_ref_ = c.T_cur_ref;
+        last_a_ = c.a;
+        last_b_ = c.b;
+        resume_result_ = r;
+        return true;
+      }
+    }
+  }
+  const double k = static_cast<double>(frames_since_loss_ + 1);  // frames since the last tracked one
+  TrackResult best;
+  best.rmse = 1e9;
+  for (const SE3& h : {T_last_ref_, SE3::exp(k * vel.log()) * T_last_ref_, SE3::exp(0.5 * k * vel.log()) * T_last_ref_}) {
+    const TrackResult r = trackFrom(h, last_a_, last_b_);
+    spdlog::debug("relocalise frame {}: fits {} rmse {:.2f} (max {:.2f}) inliers {:.2f}", index, fits(r), r.rmse, max_rmse, r.inlier_ratio);
+    if (fits(r) && r.rmse < best.rmse) best = r;
+  }
+  if (best.rmse < 1e8) reloc_candidate_ = RelocCandidate{index, best.T_cur_ref, best.a, best.b, best.rmse};
+  return false;
+}
+
 void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
   adoptReference();
   Timer timer;
   FrameRecord rec;
   rec.index = index;
   rec.t_ns = t_ns;
-  TrackResult best = trackWithHypotheses(pyr);
+  // Right after a relocalisation the frame's pose is the confirmed fit, and it becomes a
+  // keyframe: the old reference's points are leaving the view.
+  const bool resumed = resume_result_.has_value();
+  TrackResult best = resumed ? *resume_result_ : trackWithHypotheses(pyr);
+  if (resumed) best.ok = true;
+  resume_result_.reset();
   if (!best.ok) {
     // The mapper may be finishing a newer keyframe: wait for it and try against that one.
     bool newer = false;
@@ -608,8 +700,11 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
       published_.reset();
     }
     frames_.push_back(rec);
-    // Start a new segment anchored at the last good pose.
+    // Start a new segment anchored at the last good pose (unless a later frame fits the old map
+    // again: relocalise()).
     anchor_T_world_cam_ = ref.T_world_cam * T_last_ref_.inverse();
+    lost_segment_ = options_.relocalise_frames > 0 && tracker_ ? segment_ : -1;
+    frames_since_loss_ = 0;
     ++segment_;
     for (size_t i = 0; i < map_.size(); ++i) map_.keyframe(i).fixed = true;
     state_ = State::Initialising;
@@ -636,7 +731,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   const KeyframeOptions& ko = options_.keyframe;
   const double score = ko.flow_t_weight * best.flow_t / wh + ko.flow_rt_weight * best.flow_rt / wh + ko.affine_weight * std::abs(best.a);
   const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
-  const bool need_kf = score > 1.0 || best.rmse > ko.rmse_growth * first_rmse_ || dt > ko.max_interval_s;
+  const bool need_kf = resumed || score > 1.0 || best.rmse > ko.rmse_growth * first_rmse_ || dt > ko.max_interval_s;
   if (!need_kf) {
     deferred_ = 0;
     return;

@@ -172,55 +172,89 @@ TEST_F(Pipeline, ReversedSequenceIsTracked) {
   std::filesystem::remove_all(out);
 }
 
-// A covered lens: ten frames in the middle of the sequence are a uniform grey. Tracking must
-// report the loss, give those frames no pose, start again on the frames after them and track
-// those (each segment's trajectory good to 1 % of its own path after its own alignment).
-TEST_F(Pipeline, TrackingLossIsReportedAndRecoveredFrom) {
+// A sequence with ten frames in the middle replaced (uniform grey: a covered lens), or the
+// frames after that gap replaced by another scene (another room: a "kidnapped" camera).
+std::string coveredCopy(const std::string& source, const std::string& name, const std::string& after_gap_from = "") {
   namespace fs = std::filesystem;
-  const std::string ds = tempDir("covered");
-  fs::copy(*dataset_, ds, fs::copy_options::recursive);
-  std::vector<fs::path> images;
-  for (const auto& e : fs::directory_iterator(fs::path(ds) / "mav0/cam0/data")) images.push_back(e.path());
-  std::sort(images.begin(), images.end());
-  ASSERT_EQ(images.size(), 160u);
+  const std::string ds = tempDir(name);
+  fs::copy(source, ds, fs::copy_options::recursive);
+  auto images = [](const std::string& root) {
+    std::vector<fs::path> v;
+    for (const auto& e : fs::directory_iterator(fs::path(root) / "mav0/cam0/data")) v.push_back(e.path());
+    std::sort(v.begin(), v.end());
+    return v;
+  };
+  const std::vector<fs::path> own = images(ds);
   const cv::Mat grey(480, 752, CV_8U, cv::Scalar(128));
+  for (size_t k = 70; k < 80; ++k) cv::imwrite(own[k].string(), grey);
+  if (!after_gap_from.empty()) {
+    const std::vector<fs::path> other = images(after_gap_from);
+    for (size_t k = 80; k < own.size() && k < other.size(); ++k) fs::copy_file(other[k], own[k], fs::copy_options::overwrite_existing);
+  }
+  return ds;
+}
+
+// The covered lens: tracking reports the loss, gives the covered frames no pose, and the frames
+// after the gap fit the old map again (relocalised): one trajectory, good to 1 % of its path.
+TEST_F(Pipeline, TrackingLossIsReportedAndTheMapResumed) {
+  namespace fs = std::filesystem;
+  const std::string ds = coveredCopy(*dataset_, "covered");
   std::vector<int64_t> covered;
-  for (size_t k = 70; k < 80; ++k) {
-    ASSERT_TRUE(cv::imwrite(images[k].string(), grey));
-    covered.push_back(std::stoll(images[k].stem().string()));
+  {
+    std::vector<fs::path> v;
+    for (const auto& e : fs::directory_iterator(fs::path(ds) / "mav0/cam0/data")) v.push_back(e.path());
+    std::sort(v.begin(), v.end());
+    for (size_t k = 70; k < 80; ++k) covered.push_back(std::stoll(v[k].stem().string()));
   }
   RunConfig cfg;
   cfg.system.mapping_thread = false;
   const std::string out = tempDir("covered_out");
   const RunSummary s = runDataset(ds, cfg, out, false);
-  std::printf("covered lens: lost %d, %zu of %zu frames tracked, %zu keyframes\n", s.lost, s.frames_tracked, s.frames,
-              s.keyframes);
+  std::printf("covered lens: lost %d, relocalised %d, %zu of %zu frames tracked, %zu keyframes\n", s.lost,
+              s.relocalisations, s.frames_tracked, s.frames, s.keyframes);
   EXPECT_GE(s.lost, 1);
+  EXPECT_EQ(s.relocalisations, s.lost);
+  EXPECT_NE(readFile(out + "/run.json").find("\"relocalisations\": 1"), std::string::npos);
   const Trajectory est = readTrajectory(out + "/trajectory.txt");
   for (int64_t t : covered)
     EXPECT_EQ(std::count(est.t_ns.begin(), est.t_ns.end(), t), 0) << "a pose for the covered frame " << t;
-  // Before the gap and after it, nearly every frame has a pose.
-  const int64_t t_gap0 = covered.front(), t_gap1 = covered.back();
   size_t before = 0, after = 0;
-  for (int64_t t : est.t_ns) (t < t_gap0 ? before : after) += (t < t_gap0 || t > t_gap1) ? 1 : 0;
-  EXPECT_GE(before, 60u);
-  EXPECT_GE(after, 70u);
-  // Each part on its own against the ground truth.
-  const Trajectory gt = groundTruth();
-  EvalOptions eo;
-  eo.align = true;
-  eo.correct_scale = true;
-  for (int part = 0; part < 2; ++part) {
-    Trajectory e, g;
-    for (size_t i = 0; i < est.size(); ++i)
-      if ((part == 0) == (est.t_ns[i] < t_gap0)) e.push_back(est.t_ns[i], est.T_world_cam[i]);
-    for (size_t i = 0; i < gt.size(); ++i)
-      if ((part == 0) == (gt.t_ns[i] < t_gap0)) g.push_back(gt.t_ns[i], gt.T_world_cam[i]);
-    const double ape = evaluate(g, e, eo).ape.stats.rmse, len = pathLength(g);
-    std::printf("part %d: APE %.4f m over %.2f m\n", part, ape, len);
-    EXPECT_LT(ape, 0.01 * len) << "part " << part;
+  for (int64_t t : est.t_ns) {
+    if (t < covered.front()) ++before;
+    if (t > covered.back()) ++after;
   }
+  EXPECT_GE(before, 60u);
+  EXPECT_GE(after, 75u);
+  const double ape = apeSim3(out), len = pathLength(groundTruth());
+  std::printf("covered lens: APE %.4f m over %.2f m, one trajectory\n", ape, len);
+  EXPECT_LT(ape, 0.01 * len);
   fs::remove_all(ds);
+  fs::remove_all(out);
+}
+
+// The kidnapped camera: after the gap the images show another room. Nothing there fits the old
+// map: no relocalisation, a new segment starts (new initialisation), and the frames are tracked.
+TEST_F(Pipeline, KidnappedCameraIsNotRelocalisedIntoTheOldMap) {
+  namespace fs = std::filesystem;
+  synth::SynthOptions so;
+  so.scene.name = "room";
+  so.trajectory.name = "circle";
+  so.frames = 160;
+  so.seed = 11;  // other textures and details
+  const std::string other = tempDir("other_room");
+  synth::renderDataset(so, other);
+  const std::string ds = coveredCopy(*dataset_, "kidnapped", other);
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  const std::string out = tempDir("kidnapped_out");
+  const RunSummary s = runDataset(ds, cfg, out, false);
+  std::printf("kidnapped: lost %d, relocalised %d, %zu of %zu frames tracked\n", s.lost, s.relocalisations, s.frames_tracked,
+              s.frames);
+  EXPECT_GE(s.lost, 1);
+  EXPECT_EQ(s.relocalisations, 0);
+  EXPECT_GE(s.frames_tracked, 130u);
+  fs::remove_all(ds);
+  fs::remove_all(other);
   fs::remove_all(out);
 }
 

@@ -35,6 +35,7 @@ struct RunConfig {
 struct RunSummary {
   size_t frames = 0, frames_tracked = 0, keyframes = 0, points = 0;
   int lost = 0, skipped = 0, dropped = 0;
+  int relocalisations = 0;  ///< losses after which the old map was resumed
   double wall_s = 0, fps = 0;
   bool has_ape = false;
   double ape_rmse = 0;   ///< against the dataset's ground truth (Sim(3) aligned), when it has one

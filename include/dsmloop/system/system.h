@@ -70,6 +70,10 @@ struct SystemOptions {
   double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
   int activate_min_traces = 2;      ///< ... and it has been found in at least this many keyframes
   int backfill_frames = 300;        ///< frames of failed initialisation attempts kept to be tracked backwards afterwards
+  /// After a tracking loss, the next frames are also tried against the lost reference keyframe
+  /// (last pose, and the last motion continued over the missed frames); a fit confirmed by the
+  /// next frame resumes the old map instead of starting a new segment. 0: off.
+  int relocalise_frames = 60;
   int dormant_after = 5;            ///< release a keyframe's pyramid after this many keyframes outside every BA (0: never)
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
   bool corners = true;              ///< FAST corners in the point selection
@@ -83,7 +87,7 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
   }
   void check() const {
@@ -96,6 +100,7 @@ struct SystemOptions {
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
     requireOption(dormant_after >= 0, "dormant_after", "must be >= 0");
     requireOption(backfill_frames >= 0, "backfill_frames", "must be >= 0");
+    requireOption(relocalise_frames >= 0, "relocalise_frames", "must be >= 0");
     requireOption(active_points >= 100, "active_points", "must be >= 100");
     requireOption(activate_max_rel_interval > 0, "activate_max_rel_interval", "must be > 0");
     requireOption(activate_min_traces >= 1, "activate_min_traces", "must be >= 1");
@@ -113,6 +118,7 @@ struct FrameRecord {
 
 struct SystemStats {
   int frames = 0, frames_tracked = 0, lost = 0, initialisations = 0, skipped = 0;
+  int relocalisations = 0;  ///< losses ended by resuming the old map (no new segment)
   int place_queries = 0, place_candidates = 0;
 };
 
@@ -228,6 +234,18 @@ class System {
   SE3 T_last_ref_, T_prev_ref_;  ///< last two frames relative to the reference keyframe
   double last_a_ = 0, last_b_ = 0;
   std::optional<SE3> anchor_T_world_cam_;  ///< where a new segment starts (last good pose)
+  int lost_segment_ = -1;      ///< segment whose tracking was lost and may be resumed (-1: none)
+  int frames_since_loss_ = 0;
+  struct RelocCandidate {
+    size_t index;
+    SE3 T_cur_ref;
+    double a, b, rmse;
+  };
+  std::optional<RelocCandidate> reloc_candidate_;  ///< a fit awaiting the next frame's confirmation
+  std::optional<TrackResult> resume_result_;       ///< the confirming frame's fit, for track()
+  /// Tries the frame against the lost segment's reference; resumes it when the previous frame's
+  /// fit is confirmed by this one (true: the frame is to be tracked as usual).
+  bool relocalise(const ImagePyramid& pyr, size_t index);
   int cell_size_ = 0;
   std::vector<Keyframe*> window_;  ///< active window of the current segment, by id
   const Vocabulary* vocabulary_ = nullptr;
