@@ -31,10 +31,14 @@
 #include "dsmloop/mapping/photometric_ba.h"
 #include "dsmloop/system/system.h"
 #include "dsmloop/util/error.h"
+#include "bench_window_state.h"
 
 #include <tbb/parallel_for.h>
 
 using namespace dsmloop;
+using dsmloop::bench::restore;
+using dsmloop::bench::save;
+using dsmloop::bench::WindowState;
 
 namespace {
 struct Args {
@@ -70,30 +74,6 @@ Args parse(int argc, char** argv) {
   return a;
 }
 
-struct WindowState {
-  std::vector<SE3> T;
-  std::vector<AffineLight> light;
-  std::vector<bool> fixed;
-  std::vector<std::vector<MapPoint>> points;
-};
-WindowState save(const std::vector<Keyframe*>& w) {
-  WindowState s;
-  for (const Keyframe* k : w) {
-    s.T.push_back(k->T_world_cam);
-    s.light.push_back(k->light);
-    s.fixed.push_back(k->fixed);
-    s.points.push_back(k->points);
-  }
-  return s;
-}
-void restore(const std::vector<Keyframe*>& w, const WindowState& s) {
-  for (size_t i = 0; i < w.size(); ++i) {
-    w[i]->T_world_cam = s.T[i];
-    w[i]->light = s.light[i];
-    w[i]->fixed = s.fixed[i];
-    w[i]->points = s.points[i];
-  }
-}
 
 double angleDeg(const SE3& T) { return 2.0 * std::acos(std::min(1.0, std::abs(T.quat().w()))) * 180.0 / M_PI; }
 

@@ -17,9 +17,13 @@
 #include "dsmloop/mapping/photometric_ba_ceres.h"
 #include "dsmloop/system/system.h"
 #include "dsmloop/util/error.h"
+#include "bench_window_state.h"
 #include "dsmloop/util/timer.h"
 
 using namespace dsmloop;
+using dsmloop::bench::restore;
+using dsmloop::bench::save;
+using dsmloop::bench::WindowState;
 
 namespace {
 struct Args {
@@ -51,29 +55,6 @@ Args parse(int argc, char** argv) {
   }
   if (a.dataset.empty() || a.frames < 1) usage();
   return a;
-}
-
-// What a BA changes: poses, light and the points (depths, outlier flags).
-struct WindowState {
-  std::vector<SE3> T;
-  std::vector<AffineLight> light;
-  std::vector<std::vector<MapPoint>> points;
-};
-WindowState save(const std::vector<Keyframe*>& w) {
-  WindowState s;
-  for (const Keyframe* k : w) {
-    s.T.push_back(k->T_world_cam);
-    s.light.push_back(k->light);
-    s.points.push_back(k->points);
-  }
-  return s;
-}
-void restore(const std::vector<Keyframe*>& w, const WindowState& s) {
-  for (size_t i = 0; i < w.size(); ++i) {
-    w[i]->T_world_cam = s.T[i];
-    w[i]->light = s.light[i];
-    w[i]->points = s.points[i];
-  }
 }
 
 struct Tally {
