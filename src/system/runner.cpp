@@ -98,9 +98,8 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
         continue;
       }
     }
-    cv::Mat img = f->image;
-    if (img.type() != CV_8U) img.convertTo(img, CV_8U);  // irradiance: rounded, clipped to 0..255
-    system.addFrame(f->index, f->t_ns, img, f->exposure_ms.value_or(0.0));
+    // 8-bit grey, or float irradiance with photometric calibration (tracked as it is).
+    system.addFrame(f->index, f->t_ns, f->image, f->exposure_ms.value_or(0.0));
     bar.update(done, "kf " + std::to_string(system.map().size()));
   }
   system.finish();
@@ -157,6 +156,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["lost"] = sum.lost;
   j["initialisations"] = system.stats().initialisations;
   j["relocalisations"] = sum.relocalisations;
+  j["photometric_applied"] = config.photometric && !ds->photometric().empty();
   j["wall_s"] = sum.wall_s;
   j["fps"] = sum.fps;
   j["peak_memory_mib"] = peakMemoryMiB();

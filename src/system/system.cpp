@@ -106,7 +106,20 @@ void System::skipFrame(size_t index, int64_t t_ns) {
   frames_.push_back(r);
 }
 
+namespace {
+// The 8-bit image the corner detector and the initialiser's KLT need: the image itself, or a
+// float (irradiance) image rounded and clipped to 0..255.
+cv::Mat grey8(const cv::Mat& image) {
+  if (image.type() == CV_8U) return image;
+  cv::Mat m;
+  image.convertTo(m, CV_8U);
+  return m;
+}
+}  // namespace
+
 void System::addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms) {
+  if (image.empty() || image.channels() != 1 || (image.type() != CV_8U && image.type() != CV_32F))
+    throw std::invalid_argument("System::addFrame: need a grey 8-bit or float image");
   ++stats_.frames;
   const double exposure = exposure_ms > 0 ? exposure_ms : 1.0;
   if (state_ == State::Initialising && lost_segment_ >= 0) {
@@ -142,13 +155,13 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
   rec.t_ns = t_ns;
   frames_.push_back(rec);
   if (!initializer_->started()) {
-    initializer_->reset(image);
+    initializer_->reset(grey8(image));
     pending_.clear();
     pending_.push_back({index, t_ns, image.clone(), exposure});
     return;
   }
   pending_.push_back({index, t_ns, image.clone(), exposure});
-  const InitResult res = initializer_->addFrame(image);
+  const InitResult res = initializer_->addFrame(grey8(image));
   if (res.ok && bootstrap(res)) {
     ++stats_.initialisations;
     spdlog::info("initialised at frame {} ({} frames after the first, {} inliers)", index,
@@ -158,7 +171,7 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
   if (initializer_->framesSinceFirst() >= options_.init.max_frames || res.reason == "lost the initialisation tracks" ||
       res.reason == "too few corners to track") {
     spdlog::debug("initialisation restarts at frame {}: {}", index, res.reason);
-    initializer_->reset(image, true);
+    initializer_->reset(grey8(image), true);
     // The frames of the failed attempt wait for a pose: tracked backwards once the map exists.
     for (Pending& p : pending_) {
       if (p.index == index) continue;
@@ -260,7 +273,7 @@ void System::selectCandidates(Keyframe& kf, const cv::Mat& image) {
   if (options_.corners) {
     CornerOptions co = options_.corner;
     co.cell_px = cell_size_;
-    const CornerSet cs = extractCorners(image, co);
+    const CornerSet cs = extractCorners(grey8(image), co);
     corners = cs.corners;
     for (const Corner& c : corners) corner_px.emplace_back(c.px.x, c.px.y);
   }
@@ -708,7 +721,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     ++segment_;
     for (size_t i = 0; i < map_.size(); ++i) map_.keyframe(i).fixed = true;
     state_ = State::Initialising;
-    initializer_->reset(image);
+    initializer_->reset(grey8(image));
     before_init_.clear();
     pending_.clear();
     pending_.push_back({index, t_ns, image.clone(), exposure});

@@ -258,5 +258,40 @@ TEST_F(Pipeline, KidnappedCameraIsNotRelocalisedIntoTheOldMap) {
   fs::remove_all(out);
 }
 
+// A realistic sequence (response with gamma 1.8, vignetting, auto-exposure with exposure times,
+// noise) run with its photometric calibration applied: the frames reach tracking as float
+// irradiance (corners and the initialiser get an 8-bit copy), and the trajectory is as good as
+// the plain sequence's bound.
+TEST(PipelinePhotometric, CalibratedIrradianceIsTracked) {
+  namespace fs = std::filesystem;
+  synth::SynthOptions so;
+  so.scene.name = "room";
+  so.trajectory.name = "circle";
+  so.frames = 120;
+  so.seed = 5;
+  so.realism.gamma = 1.8;
+  so.realism.vignetting = 0.35;
+  so.realism.auto_exposure = true;
+  so.realism.noise_sigma = 1.0;
+  const std::string ds = tempDir("photometric");
+  synth::renderDataset(so, ds);
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  cfg.photometric = true;
+  const std::string out = tempDir("photometric_out");
+  const RunSummary s = runDataset(ds, cfg, out, false);
+  const Trajectory gt = readTrajectory(ds + "/groundtruth_tum.txt");
+  EvalOptions eo;
+  eo.align = true;
+  eo.correct_scale = true;
+  const double ape = evaluate(gt, readTrajectory(out + "/trajectory.txt"), eo).ape.stats.rmse, len = pathLength(gt);
+  std::printf("photometric: %zu of %zu frames, APE %.4f m over %.2f m\n", s.frames_tracked, s.frames, ape, len);
+  EXPECT_GE(s.frames_tracked, 110u);
+  EXPECT_LT(ape, 0.01 * len);
+  EXPECT_NE(readFile(out + "/run.json").find("\"photometric_applied\": true"), std::string::npos);
+  fs::remove_all(ds);
+  fs::remove_all(out);
+}
+
 }  // namespace
 }  // namespace dsmloop

@@ -73,7 +73,7 @@ struct Keyframe {
   /// and not covisible for a while) and rebuilt from `image` when it is used again: the same
   /// values, so results do not depend on when that happens.
   ImagePyramid pyramid;
-  cv::Mat image;          ///< the undistorted 8-bit image (kept: 1 byte a pixel)
+  cv::Mat image;          ///< the undistorted image as tracked (8-bit: 1 byte a pixel; float with photometric calibration)
   size_t last_used = 0;   ///< map size when the keyframe was last in a BA
   bool dormant() const { return pyramid.levels() == 0; }
   std::vector<MapPoint> points;

@@ -15,9 +15,9 @@ struct RunConfig {
   bool realtime = false;  ///< feed frames at the sequence's rate; frames that arrive while busy are dropped
   int queue_capacity = 8; ///< frames decoded ahead
   /// Apply the dataset's photometric calibration (TUM monoVO pcalib.txt / vignette.png) when it
-  /// has one: tracking then sees G^-1(I) / V(x) (rounded and clipped to 8 bits) instead of I.
+  /// has one: tracking then works on the float irradiance G^-1(I) / V(x) instead of I.
   /// Off by default: on realistic synthetic sequences it helped forwards and hurt backwards
-  /// (docs/BENCHMARKS.md); the 8-bit irradiance loses the shadows' precision under a gamma.
+  /// (docs/BENCHMARKS.md).
   bool photometric = false;
 
   template <class V>

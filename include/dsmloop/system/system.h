@@ -127,7 +127,9 @@ class System {
   System(const PinholeCamera& camera, const SystemOptions& options);
   ~System();
 
-  /// Processes one undistorted grey frame (CV_8U). exposure_ms <= 0 when unknown.
+  /// Processes one undistorted grey frame: CV_8U, or CV_32F (photometrically corrected
+  /// irradiance on the 0..255 scale; tracking and mapping use it as it is, the corner detector and
+  /// the initialiser's KLT an 8-bit copy). exposure_ms <= 0 when unknown.
   void addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms = 0.0);
   /// Call for a frame that could not be read (counted, not tracked).
   void skipFrame(size_t index, int64_t t_ns);
