@@ -455,11 +455,11 @@ void System::addToPlaceDatabase(Keyframe& kf, const std::vector<Keyframe*>& near
   timings_.add("place", t.elapsedMs());
 }
 
-std::unique_ptr<Tracker> System::makeTracker(Keyframe& ref) {
+std::unique_ptr<Tracker> System::makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref) {
   std::vector<ReferencePoint> pts;
   const SE3 T_ref_world = ref.T_world_cam.inverse();
   std::vector<Keyframe*> hosts = window();
-  for (Keyframe* k : covisible(ref, hosts)) hosts.push_back(k);
+  for (Keyframe* k : covisible_of_ref ? *covisible_of_ref : covisible(ref, hosts)) hosts.push_back(k);
   for (Keyframe* host : hosts) {
     const SE3 T_rh = T_ref_world * host->T_world_cam;
     for (const MapPoint& p : host->points) {
@@ -820,13 +820,16 @@ void System::mapKeyframe(KeyframeJob job) {
         k.pyramid = ImagePyramid();
     }
   }
+  // The covisible keyframes of the new keyframe after its BA: for the place database and the
+  // new tracking reference (the same window and poses for both).
+  const std::vector<Keyframe*> cov = covisible(kf, win);
   if (vocabulary_) {
     std::vector<Keyframe*> near = win;
-    for (Keyframe* k : covisible(kf, win)) near.push_back(k);
+    for (Keyframe* k : cov) near.push_back(k);
     addToPlaceDatabase(kf, near);
   }
   ReferenceUpdate up;
-  up.tracker = makeTracker(kf);
+  up.tracker = makeTracker(kf, &cov);
   up.kf = &kf;
   up.frame_record = job.frame_record;
   for (const Keyframe* k : window()) up.poses.push_back({k, k->T_world_cam});

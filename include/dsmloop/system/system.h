@@ -186,7 +186,9 @@ class System {
   void waitMappingIdle();
   /// Switches tracking to the newest published reference keyframe, if there is one.
   void adoptReference();
-  std::unique_ptr<Tracker> makeTracker(Keyframe& ref);
+  /// A tracker against `ref`: the window's and ref's covisible keyframes' points projected into it
+  /// (`covisible_of_ref`: those keyframes when already known, else computed).
+  std::unique_ptr<Tracker> makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref = nullptr);
   TrackResult trackWithHypotheses(const ImagePyramid& pyr);
   bool bootstrap(const InitResult& init);
   void track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
