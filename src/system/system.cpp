@@ -574,13 +574,20 @@ bool System::bootstrap(const InitResult& init) {
   pending_.clear();
   T_last_ref_ = SE3();
   T_prev_ref_ = SE3::exp((kf0.T_world_cam.inverse() * kf1.T_world_cam).log() / n_steps);
+  last_index_ = kf1.frame_index;
+  prev_index_ = kf1.frame_index > 0 ? kf1.frame_index - 1 : kf1.frame_index + 1;  // one frame back, either play direction
   last_a_ = last_b_ = 0;
   return true;
 }
 
-TrackResult System::trackWithHypotheses(const ImagePyramid& pyr) {
+TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index) {
   // Motion hypotheses relative to the reference: constant velocity, none, half, double.
-  const SE3 vel = T_last_ref_ * T_prev_ref_.inverse();  // last motion (cur_from_prev), in ref frame terms
+  SE3 vel = T_last_ref_ * T_prev_ref_.inverse();  // last motion (cur_from_prev), in ref frame terms
+  // Frames dropped since the last tracked one (--realtime) or between the last two: the constant
+  // velocity is per frame, so it is scaled by the ratio of the gaps.
+  const double gap_now = std::abs(static_cast<double>(index) - static_cast<double>(last_index_));
+  const double gap_last = std::abs(static_cast<double>(last_index_) - static_cast<double>(prev_index_));
+  if (gap_now >= 1 && gap_last >= 1 && gap_now != gap_last) vel = SE3::exp((gap_now / gap_last) * vel.log());
   std::vector<SE3> hyps;
   hyps.push_back(vel * T_last_ref_);
   hyps.push_back(T_last_ref_);
@@ -657,6 +664,8 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
         }
         T_prev_ref_ = c.T_cur_ref;
         T_last_ref_ = c.T_cur_ref;
+        prev_index_ = c.index;
+        last_index_ = c.index;
         last_a_ = c.a;
         last_b_ = c.b;
         resume_result_ = r;
@@ -685,7 +694,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   // Right after a relocalisation the frame's pose is the confirmed fit, and it becomes a
   // keyframe: the old reference's points are leaving the view.
   const bool resumed = resume_result_.has_value();
-  TrackResult best = resumed ? *resume_result_ : trackWithHypotheses(pyr);
+  TrackResult best = resumed ? *resume_result_ : trackWithHypotheses(pyr, index);
   if (resumed) best.ok = true;
   resume_result_.reset();
   if (!best.ok) {
@@ -698,7 +707,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     if (newer) {
       waitMappingIdle();
       adoptReference();
-      best = trackWithHypotheses(pyr);
+      best = trackWithHypotheses(pyr, index);
     }
   }
   Keyframe& ref = *ref_ptr_;
@@ -736,6 +745,8 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   ++stats_.frames_tracked;
   T_prev_ref_ = T_last_ref_;
   T_last_ref_ = best.T_cur_ref;
+  prev_index_ = last_index_;
+  last_index_ = index;
   last_a_ = best.a;
   last_b_ = best.b;
 

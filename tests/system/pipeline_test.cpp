@@ -15,7 +15,10 @@
 #include "dsmloop/eval/eval.h"
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/synth/synth.h"
+#include "dsmloop/io/dataset.h"
+#include "dsmloop/io/frame_stream.h"
 #include "dsmloop/system/runner.h"
+#include "dsmloop/system/system.h"
 
 namespace dsmloop {
 namespace {
@@ -291,6 +294,44 @@ TEST(PipelinePhotometric, CalibratedIrradianceIsTracked) {
   EXPECT_NE(readFile(out + "/run.json").find("\"photometric_applied\": true"), std::string::npos);
   fs::remove_all(ds);
   fs::remove_all(out);
+}
+
+// Frames dropped as --realtime drops them (System::skipFrame): after three dropped frames the
+// constant-velocity guess must cover four frames of motion. Every frame that is fed is tracked,
+// with no loss, and the poses stay within 1 % of the path.
+TEST_F(Pipeline, DroppedFramesAreBridgedByTheMotionModel) {
+  auto ds = openDataset(*dataset_);
+  FrameStreamOptions fso;
+  fso.photometric = false;
+  FrameStream stream(*ds, fso);
+  SystemOptions so;
+  so.mapping_thread = false;
+  so.vocabulary = "none";
+  System system(stream.camera(), so);
+  size_t fed = 0;
+  while (auto f = stream.next()) {
+    // From frame 30 on, of every 7 frames the last 3 are dropped.
+    if (f->index >= 30 && f->index % 7 >= 4) {
+      system.skipFrame(f->index, f->t_ns);
+      continue;
+    }
+    system.addFrame(f->index, f->t_ns, f->image);
+    ++fed;
+  }
+  system.finish();
+  std::printf("dropped frames: %d fed frames tracked of %zu, lost %d\n", system.stats().frames_tracked, fed, system.stats().lost);
+  EXPECT_EQ(system.stats().lost, 0);
+  EXPECT_GE(static_cast<size_t>(system.stats().frames_tracked) + 4, fed);  // all but the initialisation's first few
+  Trajectory est;
+  for (const FrameRecord& r : system.frames())
+    if (auto T = system.framePose(r)) est.push_back(r.t_ns, *T);
+  EvalOptions eo;
+  eo.align = true;
+  eo.correct_scale = true;
+  const Trajectory gt = groundTruth();
+  const double ape = evaluate(gt, est, eo).ape.stats.rmse;
+  std::printf("dropped frames: APE %.4f m over %.2f m\n", ape, pathLength(gt));
+  EXPECT_LT(ape, 0.01 * pathLength(gt));
 }
 
 }  // namespace

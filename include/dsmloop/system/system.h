@@ -189,7 +189,7 @@ class System {
   /// A tracker against `ref`: the window's and ref's covisible keyframes' points projected into it
   /// (`covisible_of_ref`: those keyframes when already known, else computed).
   std::unique_ptr<Tracker> makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref = nullptr);
-  TrackResult trackWithHypotheses(const ImagePyramid& pyr);
+  TrackResult trackWithHypotheses(const ImagePyramid& pyr, size_t index);
   bool bootstrap(const InitResult& init);
   void track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
   Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
@@ -236,6 +236,7 @@ class System {
   double first_rmse_ = 0;
   int deferred_ = 0;  ///< frames a wanted keyframe has been put off (mapper busy)
   SE3 T_last_ref_, T_prev_ref_;  ///< last two frames relative to the reference keyframe
+  size_t last_index_ = 0, prev_index_ = 0;  ///< their frame indices (dropped frames leave gaps)
   double last_a_ = 0, last_b_ = 0;
   std::optional<SE3> anchor_T_world_cam_;  ///< where a new segment starts (last good pose)
   int lost_segment_ = -1;      ///< segment whose tracking was lost and may be resumed (-1: none)
