@@ -574,6 +574,7 @@ bool System::bootstrap(const InitResult& init) {
   pending_.clear();
   T_last_ref_ = SE3();
   T_prev_ref_ = SE3::exp((kf0.T_world_cam.inverse() * kf1.T_world_cam).log() / n_steps);
+  recent_rmse_ = 0;
   last_index_ = kf1.frame_index;
   prev_index_ = kf1.frame_index > 0 ? kf1.frame_index - 1 : kf1.frame_index + 1;  // one frame back, either play direction
   last_a_ = last_b_ = 0;
@@ -608,6 +609,20 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index) {
       d[3 + k / 2] = (k % 2 ? -1 : 1) * 0.02;
       const TrackResult r = tracker_->track(pyr, SE3::exp(d) * hyps[0], last_a_, last_b_);
       if (r.ok && r.rmse < best.rmse) best = r;
+    }
+  }
+  // No fit, or one far worse than the recent frames' (a wrong minimum more often than a hard
+  // frame: a jerk, or frames lost upstream): try larger motions; if nothing fits plausibly, the
+  // frame is lost (reported, then relocalised or re-initialised) rather than tracked wrong.
+  const double plausible = options_.tracker_max_rmse_growth * std::max(recent_rmse_, 3.0);
+  if (options_.tracker_max_rmse_growth > 0 && recent_rmse_ > 0 && (!best.ok || best.rmse > plausible)) {
+    for (double m : {3.0, 4.0, 6.0}) {
+      const TrackResult r = tracker_->track(pyr, SE3::exp(m * vel.log()) * T_last_ref_, last_a_, last_b_);
+      if (r.ok && r.rmse < best.rmse) best = r;
+    }
+    if (best.ok && best.rmse > plausible) {
+      spdlog::debug("frame {}: best fit rmse {:.2f} is implausible (recent {:.2f}): lost", index, best.rmse, recent_rmse_);
+      best.ok = false;
     }
   }
   return best;
@@ -747,6 +762,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   T_last_ref_ = best.T_cur_ref;
   prev_index_ = last_index_;
   last_index_ = index;
+  recent_rmse_ = recent_rmse_ > 0 ? 0.8 * recent_rmse_ + 0.2 * best.rmse : best.rmse;
   last_a_ = best.a;
   last_b_ = best.b;
 

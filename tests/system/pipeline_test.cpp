@@ -334,5 +334,38 @@ TEST_F(Pipeline, DroppedFramesAreBridgedByTheMotionModel) {
   EXPECT_LT(ape, 0.01 * pathLength(gt));
 }
 
+// Frames that vanish before the system sees them (consecutive indices, 3 of every 7 frames
+// missing from frame 30 on): the camera seems to jerk ahead by four frames' motion. The
+// constant-velocity guesses fall short; a fit far worse than the recent frames' must lead to
+// larger motion guesses (or a reported loss), not to a pose tracked wrong.
+TEST_F(Pipeline, CameraJerksAreTrackedNotSilentlyWrong) {
+  auto ds = openDataset(*dataset_);
+  FrameStreamOptions fso;
+  fso.photometric = false;
+  FrameStream stream(*ds, fso);
+  SystemOptions so;
+  so.mapping_thread = false;
+  so.vocabulary = "none";
+  System system(stream.camera(), so);
+  size_t fed = 0;
+  while (auto f = stream.next()) {
+    if (f->index >= 30 && f->index % 7 >= 4) continue;
+    system.addFrame(fed++, f->t_ns, f->image);
+  }
+  system.finish();
+  Trajectory est;
+  for (const FrameRecord& r : system.frames())
+    if (auto T = system.framePose(r)) est.push_back(r.t_ns, *T);
+  EvalOptions eo;
+  eo.align = true;
+  eo.correct_scale = true;
+  const Trajectory gt = groundTruth();
+  const double ape = evaluate(gt, est, eo).ape.stats.rmse;
+  std::printf("jerks: %d of %zu frames tracked, lost %d, APE %.4f m over %.2f m\n", system.stats().frames_tracked, fed,
+              system.stats().lost, ape, pathLength(gt));
+  EXPECT_LT(ape, 0.01 * pathLength(gt));
+  EXPECT_GE(static_cast<size_t>(system.stats().frames_tracked) + 10, fed);
+}
+
 }  // namespace
 }  // namespace dsmloop

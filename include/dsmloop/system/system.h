@@ -74,6 +74,9 @@ struct SystemOptions {
   /// (last pose, and the last motion continued over the missed frames); a fit confirmed by the
   /// next frame resumes the old map instead of starting a new segment. 0: off.
   int relocalise_frames = 60;
+  /// A frame whose best fit has an RMSE above this times the recent frames' is tried with larger
+  /// motions and, failing those, called lost instead of tracked at a wrong pose. 0: off.
+  double tracker_max_rmse_growth = 2.0;
   int dormant_after = 5;            ///< release a keyframe's pyramid after this many keyframes outside every BA (0: never)
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
   bool corners = true;              ///< FAST corners in the point selection
@@ -87,7 +90,7 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
   }
   void check() const {
@@ -101,6 +104,7 @@ struct SystemOptions {
     requireOption(dormant_after >= 0, "dormant_after", "must be >= 0");
     requireOption(backfill_frames >= 0, "backfill_frames", "must be >= 0");
     requireOption(relocalise_frames >= 0, "relocalise_frames", "must be >= 0");
+    requireOption(tracker_max_rmse_growth == 0 || tracker_max_rmse_growth >= 1, "tracker_max_rmse_growth", "must be 0 (off) or >= 1");
     requireOption(active_points >= 100, "active_points", "must be >= 100");
     requireOption(activate_max_rel_interval > 0, "activate_max_rel_interval", "must be > 0");
     requireOption(activate_min_traces >= 1, "activate_min_traces", "must be >= 1");
@@ -237,6 +241,7 @@ class System {
   int deferred_ = 0;  ///< frames a wanted keyframe has been put off (mapper busy)
   SE3 T_last_ref_, T_prev_ref_;  ///< last two frames relative to the reference keyframe
   size_t last_index_ = 0, prev_index_ = 0;  ///< their frame indices (dropped frames leave gaps)
+  double recent_rmse_ = 0;  ///< running mean of the tracked frames' RMSE (0: none yet in this segment)
   double last_a_ = 0, last_b_ = 0;
   std::optional<SE3> anchor_T_world_cam_;  ///< where a new segment starts (last good pose)
   int lost_segment_ = -1;      ///< segment whose tracking was lost and may be resumed (-1: none)
