@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <sstream>
 
 #include <opencv2/core.hpp>
@@ -37,6 +38,49 @@ std::string readFile(const std::string& path) {
 }
 
 
+/// APE RMSE of `est` against `gt` after Sim(3) alignment (evo_ape -as).
+double apeSim3Of(const Trajectory& gt, const Trajectory& est) {
+  EvalOptions eo;
+  eo.align = true;
+  eo.correct_scale = true;
+  return evaluate(gt, est, eo).ape.stats.rmse;
+}
+
+/// The frame images of a rendered (EuRoC layout) dataset, in time order.
+std::vector<std::filesystem::path> sortedImages(const std::string& root) {
+  std::vector<std::filesystem::path> v;
+  for (const auto& e : std::filesystem::directory_iterator(std::filesystem::path(root) / "mav0/cam0/data")) v.push_back(e.path());
+  std::sort(v.begin(), v.end());
+  return v;
+}
+
+/// The System run directly (deterministic mode, no place recognition) over a dataset; `feed`
+/// hands each decoded frame to it (addFrame or skipFrame) or withholds it, and returns whether
+/// it was added. The result: the trajectory of every frame with a pose.
+struct SystemRun {
+  SystemStats stats;
+  Trajectory est;
+  size_t fed = 0;
+};
+SystemRun runSystem(const std::string& dataset, const std::function<bool(System&, const StreamFrame&)>& feed) {
+  auto ds = openDataset(dataset);
+  FrameStreamOptions fso;
+  fso.photometric = false;
+  FrameStream stream(*ds, fso);
+  SystemOptions so;
+  so.mapping_thread = false;
+  so.vocabulary = "none";
+  System system(stream.camera(), so);
+  SystemRun run;
+  while (auto f = stream.next())
+    if (feed(system, *f)) ++run.fed;
+  system.finish();
+  run.stats = system.stats();
+  for (const FrameRecord& r : system.frames())
+    if (auto T = system.framePose(r)) run.est.push_back(r.t_ns, *T);
+  return run;
+}
+
 class Pipeline : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -56,12 +100,7 @@ class Pipeline : public ::testing::Test {
 
   static Trajectory groundTruth() { return readTrajectory(*dataset_ + "/groundtruth_tum.txt"); }
   /// APE RMSE of out/trajectory.txt against the rendered ground truth after Sim(3) alignment.
-  static double apeSim3(const std::string& out) {
-    EvalOptions eo;
-    eo.align = true;
-    eo.correct_scale = true;
-    return evaluate(groundTruth(), readTrajectory(out + "/trajectory.txt"), eo).ape.stats.rmse;
-  }
+  static double apeSim3(const std::string& out) { return apeSim3Of(groundTruth(), readTrajectory(out + "/trajectory.txt")); }
 };
 std::string* Pipeline::dataset_ = nullptr;
 
@@ -181,17 +220,11 @@ std::string coveredCopy(const std::string& source, const std::string& name, cons
   namespace fs = std::filesystem;
   const std::string ds = tempDir(name);
   fs::copy(source, ds, fs::copy_options::recursive);
-  auto images = [](const std::string& root) {
-    std::vector<fs::path> v;
-    for (const auto& e : fs::directory_iterator(fs::path(root) / "mav0/cam0/data")) v.push_back(e.path());
-    std::sort(v.begin(), v.end());
-    return v;
-  };
-  const std::vector<fs::path> own = images(ds);
+  const std::vector<fs::path> own = sortedImages(ds);
   const cv::Mat grey(480, 752, CV_8U, cv::Scalar(128));
   for (size_t k = 70; k < 80; ++k) cv::imwrite(own[k].string(), grey);
   if (!after_gap_from.empty()) {
-    const std::vector<fs::path> other = images(after_gap_from);
+    const std::vector<fs::path> other = sortedImages(after_gap_from);
     for (size_t k = 80; k < own.size() && k < other.size(); ++k) fs::copy_file(other[k], own[k], fs::copy_options::overwrite_existing);
   }
   return ds;
@@ -203,12 +236,8 @@ TEST_F(Pipeline, TrackingLossIsReportedAndTheMapResumed) {
   namespace fs = std::filesystem;
   const std::string ds = coveredCopy(*dataset_, "covered");
   std::vector<int64_t> covered;
-  {
-    std::vector<fs::path> v;
-    for (const auto& e : fs::directory_iterator(fs::path(ds) / "mav0/cam0/data")) v.push_back(e.path());
-    std::sort(v.begin(), v.end());
-    for (size_t k = 70; k < 80; ++k) covered.push_back(std::stoll(v[k].stem().string()));
-  }
+  const std::vector<fs::path> images = sortedImages(ds);
+  for (size_t k = 70; k < 80; ++k) covered.push_back(std::stoll(images[k].stem().string()));
   RunConfig cfg;
   cfg.system.mapping_thread = false;
   const std::string out = tempDir("covered_out");
@@ -284,10 +313,7 @@ TEST(PipelinePhotometric, CalibratedIrradianceIsTracked) {
   const std::string out = tempDir("photometric_out");
   const RunSummary s = runDataset(ds, cfg, out, false);
   const Trajectory gt = readTrajectory(ds + "/groundtruth_tum.txt");
-  EvalOptions eo;
-  eo.align = true;
-  eo.correct_scale = true;
-  const double ape = evaluate(gt, readTrajectory(out + "/trajectory.txt"), eo).ape.stats.rmse, len = pathLength(gt);
+  const double ape = apeSim3Of(gt, readTrajectory(out + "/trajectory.txt")), len = pathLength(gt);
   std::printf("photometric: %zu of %zu frames, APE %.4f m over %.2f m\n", s.frames_tracked, s.frames, ape, len);
   EXPECT_GE(s.frames_tracked, 110u);
   EXPECT_LT(ape, 0.01 * len);
@@ -300,36 +326,20 @@ TEST(PipelinePhotometric, CalibratedIrradianceIsTracked) {
 // constant-velocity guess must cover four frames of motion. Every frame that is fed is tracked,
 // with no loss, and the poses stay within 1 % of the path.
 TEST_F(Pipeline, DroppedFramesAreBridgedByTheMotionModel) {
-  auto ds = openDataset(*dataset_);
-  FrameStreamOptions fso;
-  fso.photometric = false;
-  FrameStream stream(*ds, fso);
-  SystemOptions so;
-  so.mapping_thread = false;
-  so.vocabulary = "none";
-  System system(stream.camera(), so);
-  size_t fed = 0;
-  while (auto f = stream.next()) {
+  const SystemRun run = runSystem(*dataset_, [](System& system, const StreamFrame& f) {
     // From frame 30 on, of every 7 frames the last 3 are dropped.
-    if (f->index >= 30 && f->index % 7 >= 4) {
-      system.skipFrame(f->index, f->t_ns);
-      continue;
+    if (f.index >= 30 && f.index % 7 >= 4) {
+      system.skipFrame(f.index, f.t_ns);
+      return false;
     }
-    system.addFrame(f->index, f->t_ns, f->image);
-    ++fed;
-  }
-  system.finish();
-  std::printf("dropped frames: %d fed frames tracked of %zu, lost %d\n", system.stats().frames_tracked, fed, system.stats().lost);
-  EXPECT_EQ(system.stats().lost, 0);
-  EXPECT_GE(static_cast<size_t>(system.stats().frames_tracked) + 4, fed);  // all but the initialisation's first few
-  Trajectory est;
-  for (const FrameRecord& r : system.frames())
-    if (auto T = system.framePose(r)) est.push_back(r.t_ns, *T);
-  EvalOptions eo;
-  eo.align = true;
-  eo.correct_scale = true;
+    system.addFrame(f.index, f.t_ns, f.image);
+    return true;
+  });
+  std::printf("dropped frames: %d fed frames tracked of %zu, lost %d\n", run.stats.frames_tracked, run.fed, run.stats.lost);
+  EXPECT_EQ(run.stats.lost, 0);
+  EXPECT_GE(static_cast<size_t>(run.stats.frames_tracked) + 4, run.fed);  // all but the initialisation's first few
   const Trajectory gt = groundTruth();
-  const double ape = evaluate(gt, est, eo).ape.stats.rmse;
+  const double ape = apeSim3Of(gt, run.est);
   std::printf("dropped frames: APE %.4f m over %.2f m\n", ape, pathLength(gt));
   EXPECT_LT(ape, 0.01 * pathLength(gt));
 }
@@ -339,32 +349,18 @@ TEST_F(Pipeline, DroppedFramesAreBridgedByTheMotionModel) {
 // constant-velocity guesses fall short; a fit far worse than the recent frames' must lead to
 // larger motion guesses (or a reported loss), not to a pose tracked wrong.
 TEST_F(Pipeline, CameraJerksAreTrackedNotSilentlyWrong) {
-  auto ds = openDataset(*dataset_);
-  FrameStreamOptions fso;
-  fso.photometric = false;
-  FrameStream stream(*ds, fso);
-  SystemOptions so;
-  so.mapping_thread = false;
-  so.vocabulary = "none";
-  System system(stream.camera(), so);
-  size_t fed = 0;
-  while (auto f = stream.next()) {
-    if (f->index >= 30 && f->index % 7 >= 4) continue;
-    system.addFrame(fed++, f->t_ns, f->image);
-  }
-  system.finish();
-  Trajectory est;
-  for (const FrameRecord& r : system.frames())
-    if (auto T = system.framePose(r)) est.push_back(r.t_ns, *T);
-  EvalOptions eo;
-  eo.align = true;
-  eo.correct_scale = true;
+  size_t next_index = 0;
+  const SystemRun run = runSystem(*dataset_, [&](System& system, const StreamFrame& f) {
+    if (f.index >= 30 && f.index % 7 >= 4) return false;
+    system.addFrame(next_index++, f.t_ns, f.image);
+    return true;
+  });
   const Trajectory gt = groundTruth();
-  const double ape = evaluate(gt, est, eo).ape.stats.rmse;
-  std::printf("jerks: %d of %zu frames tracked, lost %d, APE %.4f m over %.2f m\n", system.stats().frames_tracked, fed,
-              system.stats().lost, ape, pathLength(gt));
+  const double ape = apeSim3Of(gt, run.est);
+  std::printf("jerks: %d of %zu frames tracked, lost %d, APE %.4f m over %.2f m\n", run.stats.frames_tracked, run.fed,
+              run.stats.lost, ape, pathLength(gt));
   EXPECT_LT(ape, 0.01 * pathLength(gt));
-  EXPECT_GE(static_cast<size_t>(system.stats().frames_tracked) + 10, fed);
+  EXPECT_GE(static_cast<size_t>(run.stats.frames_tracked) + 10, run.fed);
 }
 
 }  // namespace
