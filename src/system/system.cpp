@@ -652,9 +652,9 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
     const RelocCandidate c = *reloc_candidate_;
     reloc_candidate_.reset();
     if (c.index + 1 == index) {
-      const TrackResult r = trackFrom(c.T_cur_ref, c.a, c.b);
-      const SE3 step = r.T_cur_ref * c.T_cur_ref.inverse();
-      const double max_step_m = 3.0 * vel.translation().norm() + 1e-3 * (1.0 + c.T_cur_ref.translation().norm());
+      const TrackResult r = trackFrom(c.fit.T_cur_ref, c.fit.a, c.fit.b);
+      const SE3 step = r.T_cur_ref * c.fit.T_cur_ref.inverse();
+      const double max_step_m = 3.0 * vel.translation().norm() + 1e-3 * (1.0 + c.fit.T_cur_ref.translation().norm());
       const double max_step_rad = 3.0 * so3Log(vel.quat()).norm() + 2.0 * M_PI / 180.0;
       spdlog::debug("relocalise frame {} (confirming {}): fits {} rmse {:.2f} (max {:.2f}) step {:.4f} (max {:.4f}), {:.2f} deg (max {:.2f})",
                     index, c.index, fits(r), r.rmse, max_rmse, step.translation().norm(), max_step_m,
@@ -673,16 +673,16 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
         if (FrameRecord* rec = recordOf(c.index); rec && !rec->tracked) {
           rec->tracked = true;
           rec->ref_kf = ref_ptr_->id;
-          rec->T_ref_cam = c.T_cur_ref.inverse();
-          rec->rmse = c.rmse;
+          rec->T_ref_cam = c.fit.T_cur_ref.inverse();
+          rec->rmse = c.fit.rmse;
           ++stats_.frames_tracked;
         }
-        T_prev_ref_ = c.T_cur_ref;
-        T_last_ref_ = c.T_cur_ref;
+        T_prev_ref_ = c.fit.T_cur_ref;
+        T_last_ref_ = c.fit.T_cur_ref;
         prev_index_ = c.index;
         last_index_ = c.index;
-        last_a_ = c.a;
-        last_b_ = c.b;
+        last_a_ = c.fit.a;
+        last_b_ = c.fit.b;
         resume_result_ = r;
         return true;
       }
@@ -696,7 +696,7 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
     spdlog::debug("relocalise frame {}: fits {} rmse {:.2f} (max {:.2f}) inliers {:.2f}", index, fits(r), r.rmse, max_rmse, r.inlier_ratio);
     if (fits(r) && r.rmse < best.rmse) best = r;
   }
-  if (best.rmse < 1e8) reloc_candidate_ = RelocCandidate{index, best.T_cur_ref, best.a, best.b, best.rmse};
+  if (best.rmse < 1e8) reloc_candidate_ = RelocCandidate{index, best};
   return false;
 }
 

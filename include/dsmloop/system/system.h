@@ -247,9 +247,8 @@ class System {
   int lost_segment_ = -1;      ///< segment whose tracking was lost and may be resumed (-1: none)
   int frames_since_loss_ = 0;
   struct RelocCandidate {
-    size_t index;
-    SE3 T_cur_ref;
-    double a, b, rmse;
+    size_t index;     ///< the frame that fitted
+    TrackResult fit;  ///< its fit against the lost reference
   };
   std::optional<RelocCandidate> reloc_candidate_;  ///< a fit awaiting the next frame's confirmation
   std::optional<TrackResult> resume_result_;       ///< the confirming frame's fit, for track()
