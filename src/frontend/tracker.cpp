@@ -203,11 +203,15 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
   const Eigen::Matrix3d R = T.rotation();
   const Vec3 t = T.translation();
   double sum_t = 0, sum_rt = 0;
-  int n = 0;
+  int n = 0, n_visible = 0;
   for (const LevelPoint& p : levels_[0]) {
     const Vec3 ray = p.ray.cast<double>();
     const Vec3 pt_t = ray + t * p.idepth;
     const Vec3 pt_rt = R * ray + t * p.idepth;
+    if (pt_rt.z() > 1e-6) {
+      const Vec2 uv = c.project(pt_rt);  // the image test of evaluate() (inliers are a subset)
+      if (uv.x() > 1.1 && uv.y() > 1.1 && uv.x() < c.width - 2.1 && uv.y() < c.height - 2.1) ++n_visible;
+    }
     if (pt_t.z() <= 1e-6 || pt_rt.z() <= 1e-6) continue;
     const Vec2 ut = c.project(pt_t), urt = c.project(pt_rt);
     // As DSO: only points that stay in the image count (a point that leaves it, or one close to
@@ -217,6 +221,7 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
     sum_rt += (urt - Vec2(p.u, p.v)).squaredNorm();
     ++n;
   }
+  if (!levels_[0].empty()) res.visible_ratio = static_cast<double>(n_visible) / static_cast<double>(levels_[0].size());
   if (n > 0) {
     res.flow_t = std::sqrt(sum_t / n);
     res.flow_rt = std::sqrt(sum_rt / n);

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <thread>
@@ -31,6 +32,25 @@ void writePly(const std::string& path, const Map& map, const PinholeCamera& cam)
       const int g = std::clamp(static_cast<int>(p.intensity[4]), 0, 255);
       out << static_cast<float>(X.x()) << ' ' << static_cast<float>(X.y()) << ' ' << static_cast<float>(X.z()) << ' '
           << g << ' ' << g << ' ' << g << '\n';
+    }
+  }
+}
+
+/// One line per processed frame in play order: how it was tracked (docs/run.md, "tracking.csv").
+void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& frames) {
+  std::ofstream out(path);
+  if (!out) throw InputError(path, "cannot write");
+  out << "# frame,timestamp_s,tracked,keyframe,ref_keyframe,rmse,inlier_ratio,visible_ratio,flow_t_px,flow_rt_px,rel_gain_a,hypothesis\n";
+  char buf[128];
+  for (const FrameRecord& r : frames) {
+    std::snprintf(buf, sizeof buf, "%.9f", nsToSec(r.t_ns));
+    out << r.index << ',' << buf << ',' << (r.tracked ? 1 : 0) << ',' << (r.keyframe ? 1 : 0) << ',' << r.ref_kf << ',';
+    if (r.tracked && r.hypothesis >= 0) {
+      std::snprintf(buf, sizeof buf, "%.3f,%.3f,%.3f,%.2f,%.2f,%.4f,", r.rmse, r.inlier_ratio, r.visible_ratio, r.flow_t, r.flow_rt, r.a);
+      out << buf << toString(static_cast<TrackHypothesis>(r.hypothesis)) << '\n';
+    } else {
+      // Frames of the initialisation (tracked from its two keyframes) and frames without a pose.
+      out << ",,,,,," << (r.tracked ? "initialisation" : "none") << '\n';
     }
   }
 }
@@ -131,6 +151,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   if (!kfs.empty()) writeTrajectory(out_dir + "/keyframes.txt", kfs, TrajectoryFormat::Tum);
   else std::ofstream(out_dir + "/keyframes.txt");
   writePly(out_dir + "/map.ply", system.map(), cam);
+  writeTrackingCsv(out_dir + "/tracking.csv", system.frames());
 
   sum.frames = ds->size();
   sum.frames_tracked = traj.size();

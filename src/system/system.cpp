@@ -581,7 +581,21 @@ bool System::bootstrap(const InitResult& init) {
   return true;
 }
 
-TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index) {
+const char* toString(TrackHypothesis h) {
+  switch (h) {
+    case TrackHypothesis::ConstantVelocity: return "constant_velocity";
+    case TrackHypothesis::NoMotion: return "no_motion";
+    case TrackHypothesis::HalfMotion: return "half_motion";
+    case TrackHypothesis::DoubleMotion: return "double_motion";
+    case TrackHypothesis::RotatedGuess: return "rotated_guess";
+    case TrackHypothesis::LargerMotion: return "larger_motion";
+    case TrackHypothesis::Relocalised: return "relocalised";
+  }
+  return "unknown";
+}
+
+TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index, TrackHypothesis* winner) {
+  TrackHypothesis won = TrackHypothesis::ConstantVelocity;
   // Motion hypotheses relative to the reference: constant velocity, none, half, double.
   SE3 vel = T_last_ref_ * T_prev_ref_.inverse();  // last motion (cur_from_prev), in ref frame terms
   // Frames dropped since the last tracked one (--realtime) or between the last two: the constant
@@ -598,7 +612,10 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index) {
   best.rmse = 1e9;
   for (size_t h = 0; h < hyps.size(); ++h) {
     const TrackResult r = tracker_->track(pyr, hyps[h], last_a_, last_b_);
-    if (r.ok && r.rmse < best.rmse) best = r;
+    if (r.ok && r.rmse < best.rmse) {
+      best = r;
+      won = static_cast<TrackHypothesis>(h);
+    }
     // The first hypothesis is usually right: stop when it is clearly good.
     if (best.ok && best.rmse < 1.5 * std::max(first_rmse_, 3.0)) break;
   }
@@ -608,7 +625,10 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index) {
       Vec6 d = Vec6::Zero();
       d[3 + k / 2] = (k % 2 ? -1 : 1) * 0.02;
       const TrackResult r = tracker_->track(pyr, SE3::exp(d) * hyps[0], last_a_, last_b_);
-      if (r.ok && r.rmse < best.rmse) best = r;
+      if (r.ok && r.rmse < best.rmse) {
+        best = r;
+        won = TrackHypothesis::RotatedGuess;
+      }
     }
   }
   // No fit, or one far worse than the recent frames' (a wrong minimum more often than a hard
@@ -618,13 +638,17 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index) {
   if (options_.tracker_max_rmse_growth > 0 && recent_rmse_ > 0 && (!best.ok || best.rmse > plausible)) {
     for (double m : {3.0, 4.0, 6.0}) {
       const TrackResult r = tracker_->track(pyr, SE3::exp(m * vel.log()) * T_last_ref_, last_a_, last_b_);
-      if (r.ok && r.rmse < best.rmse) best = r;
+      if (r.ok && r.rmse < best.rmse) {
+        best = r;
+        won = TrackHypothesis::LargerMotion;
+      }
     }
     if (best.ok && best.rmse > plausible) {
       spdlog::debug("frame {}: best fit rmse {:.2f} is implausible (recent {:.2f}): lost", index, best.rmse, recent_rmse_);
       best.ok = false;
     }
   }
+  if (winner) *winner = won;
   return best;
 }
 
@@ -709,7 +733,8 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   // Right after a relocalisation the frame's pose is the confirmed fit, and it becomes a
   // keyframe: the old reference's points are leaving the view.
   const bool resumed = resume_result_.has_value();
-  TrackResult best = resumed ? *resume_result_ : trackWithHypotheses(pyr, index);
+  TrackHypothesis hypothesis = TrackHypothesis::Relocalised;
+  TrackResult best = resumed ? *resume_result_ : trackWithHypotheses(pyr, index, &hypothesis);
   if (resumed) best.ok = true;
   resume_result_.reset();
   if (!best.ok) {
@@ -722,7 +747,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     if (newer) {
       waitMappingIdle();
       adoptReference();
-      best = trackWithHypotheses(pyr, index);
+      best = trackWithHypotheses(pyr, index, &hypothesis);
     }
   }
   Keyframe& ref = *ref_ptr_;
@@ -756,6 +781,12 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   rec.ref_kf = ref_ptr_->id;
   rec.T_ref_cam = best.T_cur_ref.inverse();
   rec.rmse = best.rmse;
+  rec.inlier_ratio = best.inlier_ratio;
+  rec.visible_ratio = best.visible_ratio;
+  rec.flow_t = best.flow_t;
+  rec.flow_rt = best.flow_rt;
+  rec.a = best.a;
+  rec.hypothesis = static_cast<int>(hypothesis);
   frames_.push_back(rec);
   ++stats_.frames_tracked;
   T_prev_ref_ = T_last_ref_;
@@ -767,26 +798,27 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
   last_b_ = best.b;
 
   // Keyframe decision.
-  const double wh = cam_.width + cam_.height;
-  const KeyframeOptions& ko = options_.keyframe;
-  const double score = ko.flow_t_weight * best.flow_t / wh + ko.flow_rt_weight * best.flow_rt / wh + ko.affine_weight * std::abs(best.a);
   const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
-  const bool need_kf = resumed || score > 1.0 || best.rmse > ko.rmse_growth * first_rmse_ || dt > ko.max_interval_s;
-  if (!need_kf) {
+  const KeyframeOptions& ko = options_.keyframe;
+  const KeyframeDecision kd = decideKeyframe(best, ko, cam_.width + cam_.height, first_rmse_, dt);
+  if (!resumed && !kd.wanted) {
     deferred_ = 0;
     return;
   }
-  spdlog::debug("keyframe wanted at frame {}: flow_t {:.1f} flow_rt {:.1f} a {:.3f} rmse {:.2f} (first {:.2f}) dt {:.2f}", index,
-                best.flow_t, best.flow_rt, best.a, best.rmse, first_rmse_, dt);
+  spdlog::debug("keyframe wanted at frame {}: flow_t {:.1f} flow_rt {:.1f} a {:.3f} rmse {:.2f} (first {:.2f}) inliers {:.2f} of "
+                "visible {:.2f} dt {:.2f}{}", index, best.flow_t, best.flow_rt, best.a, best.rmse, first_rmse_, best.inlier_ratio,
+                best.visible_ratio, dt, kd.urgent ? " (urgent)" : "");
   {
     std::unique_lock<std::mutex> lock(job_mutex_);
     if (mapper_busy_) {
       // The mapper is still on the last keyframe. Usually tracking goes on against the current
-      // reference and asks again next frame; when the view has moved on too far, it waits.
-      // Urgent: the view moved far (score) or the reference's points are leaving it (inliers).
-      // Or: the keyframe has been put off for max_deferred_frames already (a mapper that is
-      // always a little behind would otherwise space the keyframes out without bound).
-      if (score < ko.urgent_score && best.inlier_ratio >= ko.urgent_inlier_ratio && deferred_ < ko.max_deferred_frames) {
+      // reference and asks again next frame; it waits when the keyframe is urgent (the view
+      // moved far, the reference's points are leaving it, or the reference no longer explains
+      // the points still in view: two frames against a stale reference there let the tracking
+      // drift to another motion, as on the desk sequence when the mapper ran slower), or when
+      // it has been put off for max_deferred_frames already (a mapper that is always a little
+      // behind would otherwise space the keyframes out without bound).
+      if (!kd.urgent && deferred_ < ko.max_deferred_frames) {
         ++deferred_;
         return;
       }
@@ -796,6 +828,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     }
   }
   deferred_ = 0;
+  frames_.back().keyframe = true;
   KeyframeJob job;
   job.light.a = ref.light.a + best.a - std::log(exposure / ref.exposure);
   job.light.b = best.b + std::exp(best.a) * ref.light.b;

@@ -186,3 +186,29 @@ TEST(Tracker, FlatImageIsNotOk) {
   std::printf("flat: ok %d a %.4f b %.3f rmse %.3f inliers %.3f\n", rf.ok, rf.a, rf.b, rf.rmse, rf.inlier_ratio);
   EXPECT_FALSE(rf.ok);
 }
+
+// A turn that takes part of the reference out of the image: visible_ratio is the share of the
+// reference points that project into it at the fit, and the inliers are counted against all
+// points (those that left count as outliers), so the keyframe rule can judge the visible ones.
+TEST(Tracker, VisibleRatioCountsThePointsStillInView) {
+  const Reference& ref = reference();
+  const SE3 turn = odo_test::motion(0.02, 0, 0, 0, 12 * kDeg, 0);
+  const SE3 T_wc = currentPose(turn);
+  const ImagePyramid cur(odo_test::synth().renderAt(T_wc).image, 5);
+  const SE3 T_true = T_wc.inverse() * ref.T_wr;
+  const PinholeCamera cam = odo_test::camera();
+  size_t inside = 0;
+  for (const ReferencePoint& p : ref.points) {
+    const Vec3 X = T_true * (cam.unproject(Vec2(p.u, p.v)) / static_cast<double>(p.idepth));
+    if (X.z() > 0 && cam.inImage(cam.project(X), 2)) ++inside;
+  }
+  const double expected = static_cast<double>(inside) / static_cast<double>(ref.points.size());
+  ASSERT_LT(expected, 0.9) << "the turn should take a part of the reference out of view";
+  ASSERT_GT(expected, 0.3);
+  const TrackResult res = referenceTracker().track(cur, T_true, 0, 0);
+  std::printf("turn: visible %.3f (expected %.3f) inliers %.3f ok %d\n", res.visible_ratio, expected, res.inlier_ratio, res.ok);
+  EXPECT_TRUE(res.ok);
+  EXPECT_NEAR(res.visible_ratio, expected, 0.02);
+  EXPECT_LE(res.inlier_ratio, res.visible_ratio + 1e-9);
+  EXPECT_GT(res.inlier_ratio / res.visible_ratio, 0.85);  // the points still in view fit
+}

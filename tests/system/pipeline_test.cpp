@@ -123,6 +123,30 @@ TEST_F(Pipeline, SyntheticRoomApeUnderOnePercentOfPath) {
   for (const char* key : {"\"frames\"", "\"frames_tracked\"", "\"keyframes\"", "\"points\"", "\"lost\"", "\"wall_s\"",
                           "\"fps\"", "\"stages\"", "\"peak_memory_mib\"", "\"config\""})
     EXPECT_NE(run_json.find(key), std::string::npos) << key;
+  // tracking.csv: a header, then one line per frame in play order; the tracked ones and the
+  // keyframes made by tracking (all but the initialisation's two) as run.json counts them.
+  std::istringstream csv(readFile(out + "/tracking.csv"));
+  std::string line;
+  ASSERT_TRUE(std::getline(csv, line));
+  EXPECT_EQ(line.rfind("# frame,timestamp_s,tracked,keyframe,", 0), 0u) << line;
+  size_t rows = 0, tracked = 0, keyframes = 0;
+  while (std::getline(csv, line)) {
+    std::vector<std::string> f;
+    std::stringstream ls(line);
+    for (std::string tok; std::getline(ls, tok, ',');) f.push_back(tok);
+    ASSERT_EQ(f.size(), 12u) << line;
+    EXPECT_EQ(std::stoul(f[0]), rows) << "rows in play order";
+    tracked += f[2] == "1";
+    keyframes += f[3] == "1";
+    if (f[2] == "1" && f[11] != "initialisation") {
+      const double inl = std::stod(f[6]), vis = std::stod(f[7]);
+      EXPECT_TRUE(inl >= 0 && inl <= vis + 1e-9 && vis <= 1.0) << line;
+    }
+    ++rows;
+  }
+  EXPECT_EQ(rows, s.frames);
+  EXPECT_EQ(tracked, s.frames_tracked);
+  EXPECT_EQ(keyframes + 2, s.keyframes);
   std::filesystem::remove_all(out);
 }
 

@@ -51,7 +51,8 @@ struct TrackResult {
   SE3 T_cur_ref;
   double a = 0, b = 0;    ///< relative affine brightness: I_cur ~ exp(a) * I_ref + b
   double rmse = 0;        ///< RMSE of the inlier residuals at level 0
-  double inlier_ratio = 0;
+  double inlier_ratio = 0;  ///< inliers / reference points (those that left the view count as outliers)
+  double visible_ratio = 0; ///< reference points that project into the image at the fit
   int points = 0;
   double flow_t = 0;      ///< RMS optical flow caused by translation only (px)
   double flow_rt = 0;     ///< RMS optical flow caused by rotation and translation (px)

@@ -23,35 +23,11 @@
 #include "dsmloop/place/corners.h"
 #include "dsmloop/place/database.h"
 #include "dsmloop/place/vocabulary.h"
+#include "dsmloop/system/keyframe_rule.h"
 #include "dsmloop/util/timer.h"
 
 namespace dsmloop {
 
-struct KeyframeOptions {
-  double flow_t_weight = 0.04 * 1120;   ///< weight of translational flow / (w + h)
-  double flow_rt_weight = 0.02 * 1120;  ///< weight of rotational+translational flow / (w + h)
-  double affine_weight = 2.0;           ///< weight of |relative a|
-  double rmse_growth = 2.0;             ///< new keyframe when the RMSE exceeds this x the first one
-  double max_interval_s = 2.0;          ///< new keyframe at least this often
-  double urgent_score = 2.0;            ///< with a busy mapper, tracking waits for it above this score
-  double urgent_inlier_ratio = 0.7;     ///< ... or when the tracking inlier share falls below this
-  int max_deferred_frames = 1;          ///< ... or when the keyframe was put off this many frames already
-
-  template <class V>
-  void visit(V& v) {
-    v("flow_t_weight", flow_t_weight); v("flow_rt_weight", flow_rt_weight); v("affine_weight", affine_weight);
-    v("rmse_growth", rmse_growth); v("max_interval_s", max_interval_s); v("urgent_score", urgent_score);
-    v("urgent_inlier_ratio", urgent_inlier_ratio); v("max_deferred_frames", max_deferred_frames);
-  }
-  void check() const {
-    requireOption(flow_t_weight >= 0 && flow_rt_weight >= 0 && affine_weight >= 0, "keyframe weights", "must be >= 0");
-    requireOption(rmse_growth > 1, "keyframe.rmse_growth", "must be > 1");
-    requireOption(max_interval_s > 0, "keyframe.max_interval_s", "must be > 0");
-    requireOption(urgent_score > 0, "keyframe.urgent_score", "must be > 0");
-    requireOption(urgent_inlier_ratio >= 0 && urgent_inlier_ratio <= 1, "keyframe.urgent_inlier_ratio", "must be in [0, 1]");
-    requireOption(max_deferred_frames >= 0, "keyframe.max_deferred_frames", "must be >= 0");
-  }
-};
 
 struct SystemOptions {
   TrackerOptions tracker;
@@ -118,7 +94,16 @@ struct FrameRecord {
   int ref_kf = -1;      ///< keyframe the pose is relative to
   SE3 T_ref_cam;        ///< pose relative to that keyframe (updated keyframes move the frame)
   double rmse = 0;
+  // How the frame was tracked (written to tracking.csv): the fit's inlier share, optical flow and
+  // relative gain against the reference, and which motion hypothesis won.
+  double inlier_ratio = 0, visible_ratio = 0, flow_t = 0, flow_rt = 0, a = 0;
+  int hypothesis = -1;  ///< see TrackHypothesis
+  bool keyframe = false;  ///< the frame became a keyframe
 };
+
+/// The motion guess a frame's fit started from (System::trackWithHypotheses).
+enum class TrackHypothesis { ConstantVelocity = 0, NoMotion, HalfMotion, DoubleMotion, RotatedGuess, LargerMotion, Relocalised };
+const char* toString(TrackHypothesis h);
 
 struct SystemStats {
   int frames = 0, frames_tracked = 0, lost = 0, initialisations = 0, skipped = 0;
@@ -193,7 +178,7 @@ class System {
   /// A tracker against `ref`: the window's and ref's covisible keyframes' points projected into it
   /// (`covisible_of_ref`: those keyframes when already known, else computed).
   std::unique_ptr<Tracker> makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref = nullptr);
-  TrackResult trackWithHypotheses(const ImagePyramid& pyr, size_t index);
+  TrackResult trackWithHypotheses(const ImagePyramid& pyr, size_t index, TrackHypothesis* winner = nullptr);
   bool bootstrap(const InitResult& init);
   void track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
   Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
