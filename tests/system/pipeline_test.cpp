@@ -62,6 +62,16 @@ struct SystemRun {
   Trajectory est;
   size_t fed = 0;
 };
+// A synthetic room with the camera on a circle (the suite's default sequence and its variants).
+synth::SynthOptions roomCircle(int frames, int64_t seed) {
+  synth::SynthOptions so;
+  so.scene.name = "room";
+  so.trajectory.name = "circle";
+  so.frames = frames;
+  so.seed = seed;
+  return so;
+}
+
 SystemRun runSystem(const std::string& dataset, const std::function<bool(System&, const StreamFrame&)>& feed) {
   auto ds = openDataset(dataset);
   FrameStreamOptions fso;
@@ -84,11 +94,7 @@ SystemRun runSystem(const std::string& dataset, const std::function<bool(System&
 class Pipeline : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    synth::SynthOptions so;
-    so.scene.name = "room";
-    so.trajectory.name = "circle";
-    so.frames = 160;
-    so.seed = 3;
+    const synth::SynthOptions so = roomCircle(160, 3);
     dataset_ = new std::string(tempDir("room"));
     synth::renderDataset(so, *dataset_);
   }
@@ -292,11 +298,7 @@ TEST_F(Pipeline, TrackingLossIsReportedAndTheMapResumed) {
 // map: no relocalisation, a new segment starts (new initialisation), and the frames are tracked.
 TEST_F(Pipeline, KidnappedCameraIsNotRelocalisedIntoTheOldMap) {
   namespace fs = std::filesystem;
-  synth::SynthOptions so;
-  so.scene.name = "room";
-  so.trajectory.name = "circle";
-  so.frames = 160;
-  so.seed = 11;  // other textures and details
+  const synth::SynthOptions so = roomCircle(160, 11);  // other textures and details
   const std::string other = tempDir("other_room");
   synth::renderDataset(so, other);
   const std::string ds = coveredCopy(*dataset_, "kidnapped", other);
@@ -320,11 +322,7 @@ TEST_F(Pipeline, KidnappedCameraIsNotRelocalisedIntoTheOldMap) {
 // the plain sequence's bound.
 TEST(PipelinePhotometric, CalibratedIrradianceIsTracked) {
   namespace fs = std::filesystem;
-  synth::SynthOptions so;
-  so.scene.name = "room";
-  so.trajectory.name = "circle";
-  so.frames = 120;
-  so.seed = 5;
+  synth::SynthOptions so = roomCircle(120, 5);
   so.realism.gamma = 1.8;
   so.realism.vignetting = 0.35;
   so.realism.auto_exposure = true;
