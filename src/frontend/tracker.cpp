@@ -6,6 +6,16 @@
 
 namespace dsmloop {
 
+namespace {
+// Where a projected reference point is looked up at all (inside the bilinear lookup's margin):
+// the residuals of evaluate() and the visible share of track() use the same test, so the
+// inliers are a subset of the visible points.
+template <class T>
+bool insideLookup(T u, T v, int width, int height) {
+  return u > T(1.1) && v > T(1.1) && u < static_cast<T>(width) - T(2.1) && v < static_cast<T>(height) - T(2.1);
+}
+}  // namespace
+
 Tracker::Tracker(const PinholeCamera& camera, const TrackerOptions& options) : options_(options) {
   options_.check();
   for (int l = 0; l < options_.levels; ++l) cams_.push_back(camera.scaled(l));
@@ -62,7 +72,6 @@ double Tracker::evaluate(const ImagePyramid& cur, int level, const SE3& T, doubl
   const float fb = static_cast<float>(b);
   const float fx = static_cast<float>(c.fx), fy = static_cast<float>(c.fy);
   const float cx = static_cast<float>(c.cx), cy = static_cast<float>(c.cy);
-  const float maxu = static_cast<float>(L.width) - 2.1f, maxv = static_cast<float>(L.height) - 2.1f;
   // Accumulate in float blocks for speed, flush into double every 256 points.
   Eigen::Matrix<float, 8, 8> Hf = Eigen::Matrix<float, 8, 8>::Zero();
   Eigen::Matrix<float, 8, 1> gf = Eigen::Matrix<float, 8, 1>::Zero();
@@ -77,7 +86,7 @@ double Tracker::evaluate(const ImagePyramid& cur, int level, const SE3& T, doubl
     const float iz = 1.0f / pt.z();
     const float u = fx * pt.x() * iz + cx, v = fy * pt.y() * iz + cy;
     ++tot;
-    if (!(u > 1.1f && v > 1.1f && u < maxu && v < maxv)) {
+    if (!insideLookup(u, v, L.width, L.height)) {
       energy += cutoff * cutoff;
       continue;
     }
@@ -209,8 +218,8 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
     const Vec3 pt_t = ray + t * p.idepth;
     const Vec3 pt_rt = R * ray + t * p.idepth;
     if (pt_rt.z() > 1e-6) {
-      const Vec2 uv = c.project(pt_rt);  // the image test of evaluate() (inliers are a subset)
-      if (uv.x() > 1.1 && uv.y() > 1.1 && uv.x() < c.width - 2.1 && uv.y() < c.height - 2.1) ++n_visible;
+      const Vec2 uv = c.project(pt_rt);
+      if (insideLookup(uv.x(), uv.y(), c.width, c.height)) ++n_visible;
     }
     if (pt_t.z() <= 1e-6 || pt_rt.z() <= 1e-6) continue;
     const Vec2 ut = c.project(pt_t), urt = c.project(pt_rt);
