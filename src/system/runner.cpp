@@ -45,9 +45,9 @@ void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& f
   for (const FrameRecord& r : frames) {
     std::snprintf(buf, sizeof buf, "%.9f", nsToSec(r.t_ns));
     out << r.index << ',' << buf << ',' << (r.tracked ? 1 : 0) << ',' << (r.keyframe ? 1 : 0) << ',' << r.ref_kf << ',';
-    if (r.tracked && r.hypothesis >= 0) {
+    if (r.tracked && r.hypothesis) {
       std::snprintf(buf, sizeof buf, "%.3f,%.3f,%.3f,%.2f,%.2f,%.4f,", r.rmse, r.inlier_ratio, r.visible_ratio, r.flow_t, r.flow_rt, r.a);
-      out << buf << toString(static_cast<TrackHypothesis>(r.hypothesis)) << '\n';
+      out << buf << toString(*r.hypothesis) << '\n';
     } else {
       // Frames of the initialisation (tracked from its two keyframes) and frames without a pose.
       out << ",,,,,," << (r.tracked ? "initialisation" : "none") << '\n';

@@ -695,10 +695,7 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
         before_init_.clear();
         // The candidate frame gets its pose; the motion model goes on from the two frames.
         if (FrameRecord* rec = recordOf(c.index); rec && !rec->tracked) {
-          rec->tracked = true;
-          rec->ref_kf = ref_ptr_->id;
-          rec->T_ref_cam = c.fit.T_cur_ref.inverse();
-          rec->rmse = c.fit.rmse;
+          rec->setFit(ref_ptr_->id, c.fit, TrackHypothesis::Relocalised);
           ++stats_.frames_tracked;
         }
         T_prev_ref_ = c.fit.T_cur_ref;
@@ -777,16 +774,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     return;
   }
   if (first_rmse_ == 0) first_rmse_ = best.rmse;
-  rec.tracked = true;
-  rec.ref_kf = ref_ptr_->id;
-  rec.T_ref_cam = best.T_cur_ref.inverse();
-  rec.rmse = best.rmse;
-  rec.inlier_ratio = best.inlier_ratio;
-  rec.visible_ratio = best.visible_ratio;
-  rec.flow_t = best.flow_t;
-  rec.flow_rt = best.flow_rt;
-  rec.a = best.a;
-  rec.hypothesis = static_cast<int>(hypothesis);
+  rec.setFit(ref_ptr_->id, best, hypothesis);
   frames_.push_back(rec);
   ++stats_.frames_tracked;
   T_prev_ref_ = T_last_ref_;

@@ -87,6 +87,10 @@ struct SystemOptions {
   }
 };
 
+/// The motion guess a frame's fit started from (System::trackWithHypotheses).
+enum class TrackHypothesis { ConstantVelocity = 0, NoMotion, HalfMotion, DoubleMotion, RotatedGuess, LargerMotion, Relocalised };
+const char* toString(TrackHypothesis h);
+
 struct FrameRecord {
   size_t index = 0;
   int64_t t_ns = 0;
@@ -94,16 +98,27 @@ struct FrameRecord {
   int ref_kf = -1;      ///< keyframe the pose is relative to
   SE3 T_ref_cam;        ///< pose relative to that keyframe (updated keyframes move the frame)
   double rmse = 0;
-  // How the frame was tracked (written to tracking.csv): the fit's inlier share, optical flow and
-  // relative gain against the reference, and which motion hypothesis won.
+  // How the frame was tracked (written to tracking.csv): the fit's inlier and visible shares,
+  // optical flow and relative gain against the reference, and which motion hypothesis won
+  // (none for frames posed by the initialiser).
   double inlier_ratio = 0, visible_ratio = 0, flow_t = 0, flow_rt = 0, a = 0;
-  int hypothesis = -1;  ///< see TrackHypothesis
+  std::optional<TrackHypothesis> hypothesis;
   bool keyframe = false;  ///< the frame became a keyframe
-};
 
-/// The motion guess a frame's fit started from (System::trackWithHypotheses).
-enum class TrackHypothesis { ConstantVelocity = 0, NoMotion, HalfMotion, DoubleMotion, RotatedGuess, LargerMotion, Relocalised };
-const char* toString(TrackHypothesis h);
+  /// Marks the frame tracked by `fit` against keyframe `ref`, found from guess `how`.
+  void setFit(int ref, const TrackResult& fit, TrackHypothesis how) {
+    tracked = true;
+    ref_kf = ref;
+    T_ref_cam = fit.T_cur_ref.inverse();
+    rmse = fit.rmse;
+    inlier_ratio = fit.inlier_ratio;
+    visible_ratio = fit.visible_ratio;
+    flow_t = fit.flow_t;
+    flow_rt = fit.flow_rt;
+    a = fit.a;
+    hypothesis = how;
+  }
+};
 
 struct SystemStats {
   int frames = 0, frames_tracked = 0, lost = 0, initialisations = 0, skipped = 0;
