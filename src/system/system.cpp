@@ -400,6 +400,7 @@ void System::optimiseWindow() {
   // Right after initialisation (two keyframes) only the first is fixed.
   const size_t n_fixed = win.size() > 2 ? static_cast<size_t>(options_.fixed_keyframes) : 1;
   for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i < n_fixed);
+  const size_t n_window = win.size();
   const std::vector<Keyframe*> cov = covisible(*win.back(), win);
   for (Keyframe* k : cov) {
     k->fixed = true;
@@ -426,6 +427,13 @@ void System::optimiseWindow() {
   const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba, static_cast<size_t>(n_anchor));
   spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes", win.size(),
                 rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations, rep.passes);
+  if (spdlog::should_log(spdlog::level::debug)) {
+    // Which frames the BA saw: window (w), covisible (c) and anchor (a) keyframes by frame index.
+    std::string who;
+    for (size_t i = 0; i < win.size(); ++i)
+      who += fmt::format(" {}{}", i < n_window ? "w" : (i < n_window + cov.size() ? "c" : "a"), win[i]->frame_index);
+    spdlog::debug("BA keyframes:{}", who);
+  }
   // Remove outlier points from the window keyframes.
   for (Keyframe* k : win) {
     auto& ps = k->points;
