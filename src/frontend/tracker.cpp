@@ -238,4 +238,18 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
   return res;
 }
 
+int keepMostExplaining(const Tracker& tracker, const ImagePyramid& cur, const std::vector<SE3>& starts, double a, double b,
+                       double margin, TrackResult& best) {
+  int winner = -1;
+  for (size_t i = 0; i < starts.size(); ++i) {
+    const TrackResult r = tracker.track(cur, starts[i], a, b);
+    if (r.ok && explainedShare(r) >= explainedShare(best) + margin) {
+      best = r;
+      winner = static_cast<int>(i);
+    }
+  }
+  return winner;
+}
+
 }  // namespace dsmloop
+

@@ -656,6 +656,27 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index, T
       best.ok = false;
     }
   }
+  // A fit that explains few of the reference points still in view (a wrong minimum, more often
+  // than a hard frame: seen on subsampled real sequences, where the image moves far between
+  // frames) is tried again from more starts: rotations of 1.1 and 2.9 degrees about each axis
+  // around the constant-velocity guess, and 1.5 and 3 times the last motion. The fit that
+  // explains the most of the visible points is kept.
+  if (options_.tracker_min_explained > 0 && best.ok && recent_rmse_ > 0 && explainedShare(best) < options_.tracker_min_explained) {
+    std::vector<SE3> starts;
+    for (double angle : {0.02, 0.05})
+      for (int k = 0; k < 6; ++k) {
+        Vec6 d = Vec6::Zero();
+        d[3 + k / 2] = (k % 2 ? -1 : 1) * angle;
+        starts.push_back(SE3::exp(d) * hyps[0]);
+      }
+    const size_t n_rotated = starts.size();
+    for (double m : {1.5, 3.0}) starts.push_back(SE3::exp(m * vel.log()) * T_last_ref_);
+    const double before = explainedShare(best);
+    const int w = keepMostExplaining(*tracker_, pyr, starts, last_a_, last_b_, 0.02, best);
+    if (w >= 0) won = static_cast<size_t>(w) < n_rotated ? TrackHypothesis::RotatedGuess : TrackHypothesis::LargerMotion;
+    spdlog::debug("frame {}: the fit explained {:.2f} of the visible points, {:.2f} after more starts", index, before,
+                  explainedShare(best));
+  }
   if (winner) *winner = won;
   return best;
 }

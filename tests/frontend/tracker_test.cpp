@@ -212,3 +212,40 @@ TEST(Tracker, VisibleRatioCountsThePointsStillInView) {
   EXPECT_LE(res.inlier_ratio, res.visible_ratio + 1e-9);
   EXPECT_GT(res.inlier_ratio / res.visible_ratio, 0.85);  // the points still in view fit
 }
+
+TEST(Tracker, ExplainedShareIsInliersOverTheVisiblePoints) {
+  TrackResult r;
+  r.inlier_ratio = 0.45;
+  r.visible_ratio = 0.9;
+  EXPECT_DOUBLE_EQ(explainedShare(r), 0.5);
+  r.visible_ratio = 0;  // nothing in view explains nothing
+  EXPECT_DOUBLE_EQ(explainedShare(r), 0.0);
+}
+
+// The kept fit is replaced by the start that converges to the truth (it explains most of the
+// visible points), not by one that ends in another wrong minimum; with only wrong starts it stays.
+TEST(Tracker, MoreStartsKeepTheFitThatExplainsTheMostPoints) {
+  const ImagePyramid& cur = moved().cur;
+  const SE3& T_true = moved().T_true;
+  const Tracker tracker = referenceTracker();
+  const SE3 wrong1 = odo_test::motion(0.4, 0.2, 0, 0, 25 * kDeg, 0) * T_true;
+  const SE3 wrong2 = odo_test::motion(0, 0, 0, 0, 0, 60 * kDeg) * T_true;
+  const SE3 near = odo_test::motion(0.01, 0, 0, 0, 1.0 * kDeg, 0) * T_true;
+  const TrackResult from_wrong = tracker.track(cur, wrong1, 0, 0);
+  std::printf("kept fit from a wrong start: explains %.3f\n", explainedShare(from_wrong));
+  ASSERT_LT(explainedShare(from_wrong), 0.8);
+
+  TrackResult best = from_wrong;
+  EXPECT_EQ(keepMostExplaining(tracker, cur, {wrong2, near}, 0, 0, 0.02, best), 1);
+  std::printf("after more starts: explains %.3f, error %.2f mm %.3f deg\n", explainedShare(best),
+              1e3 * transErr(best.T_cur_ref, T_true), rotErrDeg(best.T_cur_ref, T_true));
+  EXPECT_TRUE(best.ok);
+  EXPECT_GT(explainedShare(best), 0.9);
+  EXPECT_LT(transErr(best.T_cur_ref, T_true), 0.002);
+  EXPECT_LT(rotErrDeg(best.T_cur_ref, T_true), 0.05);
+
+  TrackResult kept = from_wrong;
+  EXPECT_EQ(keepMostExplaining(tracker, cur, {wrong2}, 0, 0, 0.02, kept), -1);
+  EXPECT_EQ(kept.T_cur_ref.translation(), from_wrong.T_cur_ref.translation());
+  EXPECT_EQ(kept.rmse, from_wrong.rmse);
+}

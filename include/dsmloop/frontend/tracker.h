@@ -89,4 +89,16 @@ class Tracker {
   std::vector<std::vector<LevelPoint>> levels_;
 };
 
+/// Share of the reference points still in view that a fit explains (inliers / visible points;
+/// 0 when none is visible). A right fit explains nearly all of them (0.83-1.0 on the shared real
+/// sequences); points that left the view do not count against it.
+inline double explainedShare(const TrackResult& r) { return r.visible_ratio > 0 ? r.inlier_ratio / r.visible_ratio : 0.0; }
+
+/// Tracks `cur` from each of `starts` (with brightness a, b) and keeps in `best` the fit that
+/// explains the largest share of the visible points: a fit replaces the kept one only when it is
+/// ok and explains at least `margin` more. Returns the index of the start that won, or -1 when
+/// `best` stayed as it was.
+int keepMostExplaining(const Tracker& tracker, const ImagePyramid& cur, const std::vector<SE3>& starts, double a, double b,
+                       double margin, TrackResult& best);
+
 }  // namespace dsmloop

@@ -53,6 +53,10 @@ struct SystemOptions {
   /// A frame whose best fit has an RMSE above this times the recent frames' is tried with larger
   /// motions and, failing those, called lost instead of tracked at a wrong pose. 0: off.
   double tracker_max_rmse_growth = 2.0;
+  /// A fit whose inliers are fewer than this share of the reference points still in view is
+  /// tried again from more starts (rotations around the constant-velocity guess, larger
+  /// motions); the fit explaining the most points is kept. 0: off.
+  double tracker_min_explained = 0.8;
   int dormant_after = 5;            ///< release a keyframe's pyramid after this many keyframes outside every BA (0: never)
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
   bool corners = true;              ///< FAST corners in the point selection
@@ -66,7 +70,7 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("tracker_min_explained", tracker_min_explained); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("seed", seed);
   }
   void check() const {
@@ -81,6 +85,7 @@ struct SystemOptions {
     requireOption(backfill_frames >= 0, "backfill_frames", "must be >= 0");
     requireOption(relocalise_frames >= 0, "relocalise_frames", "must be >= 0");
     requireOption(tracker_max_rmse_growth == 0 || tracker_max_rmse_growth >= 1, "tracker_max_rmse_growth", "must be 0 (off) or >= 1");
+    requireOption(tracker_min_explained >= 0 && tracker_min_explained <= 1, "tracker_min_explained", "must be in [0, 1]");
     requireOption(active_points >= 100, "active_points", "must be >= 100");
     requireOption(activate_max_rel_interval > 0, "activate_max_rel_interval", "must be > 0");
     requireOption(activate_min_traces >= 1, "activate_min_traces", "must be >= 1");
