@@ -159,6 +159,9 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   sum.points = system.map().numPoints();
   sum.lost = system.stats().lost;
   sum.relocalisations = system.stats().relocalisations;
+  sum.initialised = system.initialised();
+  sum.init_reason = system.stats().init_reason;
+  if (!sum.initialised && sum.init_reason.empty()) sum.init_reason = "too few frames";
   sum.skipped = static_cast<int>(stream.skippedCount());
   sum.wall_s = wall;
   sum.fps = wall > 0 ? static_cast<double>(done) / wall : 0.0;
@@ -176,6 +179,9 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["points"] = sum.points;
   j["lost"] = sum.lost;
   j["initialisations"] = system.stats().initialisations;
+  j["initialisation_attempts"] = system.stats().init_attempts;
+  j["initialised_at_end"] = sum.initialised;
+  if (!sum.initialised) j["initialisation_failure"] = sum.init_reason;
   j["relocalisations"] = sum.relocalisations;
   j["photometric_applied"] = config.photometric && !ds->photometric().empty();
   j["wall_s"] = sum.wall_s;

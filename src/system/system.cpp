@@ -155,6 +155,7 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
   rec.t_ns = t_ns;
   frames_.push_back(rec);
   if (!initializer_->started()) {
+    ++stats_.init_attempts;
     initializer_->reset(grey8(image));
     pending_.clear();
     pending_.push_back({index, t_ns, image.clone(), exposure});
@@ -162,8 +163,10 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
   }
   pending_.push_back({index, t_ns, image.clone(), exposure});
   const InitResult res = initializer_->addFrame(grey8(image));
+  stats_.init_reason = res.ok ? "the first map had too few points" : res.reason;
   if (res.ok && bootstrap(res)) {
     ++stats_.initialisations;
+    stats_.init_reason.clear();
     spdlog::info("initialised at frame {} ({} frames after the first, {} inliers)", index,
                  initializer_->framesSinceFirst(), res.inliers);
     return;
@@ -171,6 +174,7 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
   if (initializer_->framesSinceFirst() >= options_.init.max_frames || res.reason == "lost the initialisation tracks" ||
       res.reason == "too few corners to track") {
     spdlog::debug("initialisation restarts at frame {}: {}", index, res.reason);
+    ++stats_.init_attempts;
     initializer_->reset(grey8(image), true);
     // The frames of the failed attempt wait for a pose: tracked backwards once the map exists.
     for (Pending& p : pending_) {
@@ -796,6 +800,8 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     ++segment_;
     for (size_t i = 0; i < map_.size(); ++i) map_.keyframe(i).fixed = true;
     state_ = State::Initialising;
+    ++stats_.init_attempts;
+    stats_.init_reason = "tracking was lost";
     initializer_->reset(grey8(image));
     before_init_.clear();
     pending_.clear();

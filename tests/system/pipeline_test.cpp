@@ -220,6 +220,9 @@ TEST_F(Pipeline, FramesBeforeALateInitialisationGetPoses) {
   const RunSummary s = runDataset(dir, cfg, out, false);
   EXPECT_EQ(s.frames, 104u);
   EXPECT_EQ(s.frames_tracked, s.frames);
+  EXPECT_TRUE(s.initialised);
+  EXPECT_TRUE(s.init_reason.empty()) << s.init_reason;
+  EXPECT_EQ(readFile(out + "/run.json").find("initialisation_failure"), std::string::npos);
   const Trajectory est = readTrajectory(out + "/trajectory.txt");
   ASSERT_EQ(est.size(), 104u);
   const double len = pathLength(est);
@@ -229,6 +232,36 @@ TEST_F(Pipeline, FramesBeforeALateInitialisationGetPoses) {
     spread = std::max(spread, (est.T_world_cam[i].translation() - est.T_world_cam[0].translation()).norm());
   std::printf("static frames within %.5f of each other, path %.3f (map units)\n", spread, len);
   EXPECT_LT(spread, 0.01 * len);
+  fs::remove_all(dir);
+  fs::remove_all(out);
+}
+
+// A camera that never moves (30 copies of one frame): no map is made up, and the run says why.
+TEST_F(Pipeline, StaticCameraIsNotInitialisedAndTheRunSaysWhy) {
+  namespace fs = std::filesystem;
+  const std::string dir = tempDir("static_only");
+  fs::create_directories(dir);
+  const std::vector<fs::path> imgs = sortedImages(*dataset_);
+  ASSERT_FALSE(imgs.empty());
+  for (int i = 0; i < 30; ++i) {
+    char name[32];
+    std::snprintf(name, sizeof name, "%05d.png", i);
+    fs::copy_file(imgs[0], fs::path(dir) / name);
+  }
+  fs::copy_file(*dataset_ + "/mav0/cam0/sensor.yaml", fs::path(dir) / "calib.yaml");
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  cfg.system.init.max_frames = 8;
+  const std::string out = tempDir("static_only_out");
+  const RunSummary s = runDataset(dir, cfg, out, false);
+  std::printf("static camera: %zu of %zu frames tracked, initialised %d: %s\n", s.frames_tracked, s.frames, s.initialised,
+              s.init_reason.c_str());
+  EXPECT_EQ(s.frames_tracked, 0u);
+  EXPECT_FALSE(s.initialised);
+  EXPECT_EQ(s.init_reason, "not enough parallax");
+  const std::string json = readFile(out + "/run.json");
+  EXPECT_NE(json.find("\"initialisation_failure\": \"not enough parallax\""), std::string::npos);
+  EXPECT_NE(json.find("\"initialised_at_end\": false"), std::string::npos);
   fs::remove_all(dir);
   fs::remove_all(out);
 }

@@ -36,6 +36,8 @@ struct RunSummary {
   size_t frames = 0, frames_tracked = 0, keyframes = 0, points = 0;
   int lost = 0, skipped = 0, dropped = 0;
   int relocalisations = 0;  ///< losses after which the old map was resumed
+  bool initialised = false;  ///< the run ended with a map to track against
+  std::string init_reason;   ///< otherwise: the initialiser's last reason (e.g. "not enough parallax")
   double wall_s = 0, fps = 0;
   bool has_ape = false;
   double ape_rmse = 0;   ///< against the dataset's ground truth (Sim(3) aligned), when it has one

@@ -129,6 +129,8 @@ struct SystemStats {
   int frames = 0, frames_tracked = 0, lost = 0, initialisations = 0, skipped = 0;
   int relocalisations = 0;  ///< losses ended by resuming the old map (no new segment)
   int place_queries = 0, place_candidates = 0;
+  int init_attempts = 0;         ///< initialisation attempts started (restarts included)
+  std::string init_reason;       ///< while there is no map: the initialiser's last reason for not initialising
 };
 
 class System {
