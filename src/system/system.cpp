@@ -720,6 +720,7 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
         spdlog::info("relocalised at frame {} against keyframe {} ({} frames after the loss): the map goes on", c.index,
                      ref_ptr_->id, frames_since_loss_ - 1);
         ++stats_.relocalisations;
+        stats_.init_reason.clear();
         segment_ = lost_segment_;
         lost_segment_ = -1;
         anchor_T_world_cam_.reset();

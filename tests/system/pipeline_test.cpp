@@ -105,6 +105,20 @@ class Pipeline : public ::testing::Test {
   static std::string* dataset_;
 
   static Trajectory groundTruth() { return readTrajectory(*dataset_ + "/groundtruth_tum.txt"); }
+  /// A plain image folder (dsmloop's "folder" format) named `name` holding copies of `frames` in
+  /// this order, with the rendered sequence's calibration.
+  static std::string folderOfFrames(const std::string& name, const std::vector<std::filesystem::path>& frames) {
+    namespace fs = std::filesystem;
+    const std::string dir = tempDir(name);
+    fs::create_directories(dir);
+    for (size_t i = 0; i < frames.size(); ++i) {
+      char file[32];
+      std::snprintf(file, sizeof file, "%05zu.png", i);
+      fs::copy_file(frames[i], fs::path(dir) / file);
+    }
+    fs::copy_file(*dataset_ + "/mav0/cam0/sensor.yaml", fs::path(dir) / "calib.yaml");
+    return dir;
+  }
   /// APE RMSE of out/trajectory.txt against the rendered ground truth after Sim(3) alignment.
   static double apeSim3(const std::string& out) { return apeSim3Of(groundTruth(), readTrajectory(out + "/trajectory.txt")); }
 };
@@ -198,21 +212,11 @@ TEST_F(Pipeline, FramesBeforeALateInitialisationGetPoses) {
   // frames of the failed attempts are tracked backwards from the first keyframe. Every frame has a
   // pose, and the static ones are all at the same place.
   namespace fs = std::filesystem;
-  const std::string dir = tempDir("static_start");
-  fs::create_directories(dir);
-  std::vector<fs::path> imgs;
-  for (const auto& e : fs::directory_iterator(*dataset_ + "/mav0/cam0/data")) imgs.push_back(e.path());
-  std::sort(imgs.begin(), imgs.end());
+  const std::vector<fs::path> imgs = sortedImages(*dataset_);
   ASSERT_GE(imgs.size(), 80u);
-  int n = 0;
-  auto put = [&](const fs::path& src) {
-    char name[32];
-    std::snprintf(name, sizeof name, "%05d.png", n++);
-    fs::copy_file(src, fs::path(dir) / name);
-  };
-  for (int i = 0; i < 25; ++i) put(imgs[0]);
-  for (size_t i = 1; i < 80; ++i) put(imgs[i]);
-  fs::copy_file(*dataset_ + "/mav0/cam0/sensor.yaml", fs::path(dir) / "calib.yaml");
+  std::vector<fs::path> frames(25, imgs[0]);
+  frames.insert(frames.end(), imgs.begin() + 1, imgs.begin() + 80);
+  const std::string dir = folderOfFrames("static_start", frames);
   RunConfig cfg;
   cfg.system.mapping_thread = false;
   cfg.system.init.max_frames = 8;
@@ -239,16 +243,9 @@ TEST_F(Pipeline, FramesBeforeALateInitialisationGetPoses) {
 // A camera that never moves (30 copies of one frame): no map is made up, and the run says why.
 TEST_F(Pipeline, StaticCameraIsNotInitialisedAndTheRunSaysWhy) {
   namespace fs = std::filesystem;
-  const std::string dir = tempDir("static_only");
-  fs::create_directories(dir);
   const std::vector<fs::path> imgs = sortedImages(*dataset_);
   ASSERT_FALSE(imgs.empty());
-  for (int i = 0; i < 30; ++i) {
-    char name[32];
-    std::snprintf(name, sizeof name, "%05d.png", i);
-    fs::copy_file(imgs[0], fs::path(dir) / name);
-  }
-  fs::copy_file(*dataset_ + "/mav0/cam0/sensor.yaml", fs::path(dir) / "calib.yaml");
+  const std::string dir = folderOfFrames("static_only", std::vector<fs::path>(30, imgs[0]));
   RunConfig cfg;
   cfg.system.mapping_thread = false;
   cfg.system.init.max_frames = 8;
@@ -309,6 +306,8 @@ TEST_F(Pipeline, TrackingLossIsReportedAndTheMapResumed) {
               s.relocalisations, s.frames_tracked, s.frames, s.keyframes);
   EXPECT_GE(s.lost, 1);
   EXPECT_EQ(s.relocalisations, s.lost);
+  EXPECT_TRUE(s.initialised);
+  EXPECT_TRUE(s.init_reason.empty()) << s.init_reason;
   EXPECT_NE(readFile(out + "/run.json").find("\"relocalisations\": 1"), std::string::npos);
   const Trajectory est = readTrajectory(out + "/trajectory.txt");
   for (int64_t t : covered)
