@@ -150,6 +150,7 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
   res.T_cur_ref = T_cur_ref_init;
   res.a = a_init;
   res.b = b_init;
+  res.rmse = 1e9;  // no fit (too few reference points): the RMSE says so too
   if (!ref_ || levels_.empty() || levels_[0].size() < 20) return res;
   SE3 T = T_cur_ref_init;
   double a = a_init, b = b_init;

@@ -172,7 +172,10 @@ TEST(Tracker, TooFewPointsIsNotOk) {
   tracker.setReference(&ref.pyr, std::vector<ReferencePoint>(ref.points.begin(), ref.points.begin() + 10));
   EXPECT_TRUE(tracker.hasReference());
   const ImagePyramid cur(odo_test::synth().renderAt(ref.T_wr).image, 5);
-  EXPECT_FALSE(tracker.track(cur, SE3(), 0, 0).ok);  // < 20 points
+  const TrackResult r = tracker.track(cur, SE3(), 0, 0);
+  EXPECT_FALSE(r.ok);  // < 20 points
+  EXPECT_GE(r.rmse, TrackerOptions{}.lost_rmse);  // no fit, not a perfect one (was 0)
+  EXPECT_EQ(r.points, 0);
 }
 
 // On a uniform image the affine parameters could absorb everything (a -> -17, b = 128, RMSE 0);
