@@ -199,6 +199,7 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
       res.rmse = n_in > 0 ? std::sqrt(ssq / n_in) : 1e9;
       res.inlier_ratio = n_tot > 0 ? static_cast<double>(n_in) / n_tot : 0.0;
       res.points = n_tot;
+      res.inliers = n_in;
     }
   }
   res.T_cur_ref = T;
@@ -231,6 +232,7 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
     sum_rt += (urt - Vec2(p.u, p.v)).squaredNorm();
     ++n;
   }
+  res.visible = n_visible;
   if (!levels_[0].empty()) res.visible_ratio = static_cast<double>(n_visible) / static_cast<double>(levels_[0].size());
   if (n > 0) {
     res.flow_t = std::sqrt(sum_t / n);

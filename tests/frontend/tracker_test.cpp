@@ -218,11 +218,30 @@ TEST(Tracker, VisibleRatioCountsThePointsStillInView) {
 
 TEST(Tracker, ExplainedShareIsInliersOverTheVisiblePoints) {
   TrackResult r;
-  r.inlier_ratio = 0.45;
-  r.visible_ratio = 0.9;
+  r.inliers = 450;
+  r.visible = 900;
   EXPECT_DOUBLE_EQ(explainedShare(r), 0.5);
-  r.visible_ratio = 0;  // nothing in view explains nothing
+  r.visible = 0;  // nothing in view explains nothing
   EXPECT_DOUBLE_EQ(explainedShare(r), 0.0);
+  // A real fit: the counts agree with the ratios, and inliers are among the visible points.
+  const Tracker tracker = referenceTracker();
+  const TrackResult fit = tracker.track(moved().cur, SE3(), 0, 0);
+  ASSERT_TRUE(fit.ok);
+  EXPECT_LE(fit.inliers, fit.visible);
+  EXPECT_NEAR(fit.inlier_ratio, static_cast<double>(fit.inliers) / fit.points, 1e-12);
+  EXPECT_NEAR(fit.visible_ratio, static_cast<double>(fit.visible) / tracker.referencePoints(), 1e-12);
+  EXPECT_GT(explainedShare(fit), 0.95);
+}
+
+// A pose that puts reference points behind the camera: the explained share stays a share of the
+// visible points (at most 1), whatever the inlier ratio's denominator does.
+TEST(Tracker, ExplainedShareIsAtMostOneWhenPointsAreBehindTheCamera) {
+  const Tracker tracker = referenceTracker();
+  const TrackResult r = tracker.track(moved().cur, odo_test::motion(0, 0, -3.0, 0, 0, 0) * moved().T_true, 0, 0);
+  std::printf("behind: points %d of %zu in front, inliers %d, visible %d, explained %.3f\n", r.points, tracker.referencePoints(),
+              r.inliers, r.visible, explainedShare(r));
+  EXPECT_LE(r.inliers, r.visible);
+  EXPECT_LE(explainedShare(r), 1.0);
 }
 
 // The kept fit is replaced by the start that converges to the truth (it explains most of the

@@ -51,9 +51,11 @@ struct TrackResult {
   SE3 T_cur_ref;
   double a = 0, b = 0;    ///< relative affine brightness: I_cur ~ exp(a) * I_ref + b
   double rmse = 0;        ///< RMSE of the inlier residuals at level 0
-  double inlier_ratio = 0;  ///< inliers / reference points (those that left the view count as outliers)
+  double inlier_ratio = 0;  ///< inliers / reference points in front of the camera (those that left the image count as outliers)
   double visible_ratio = 0; ///< reference points that project into the image at the fit
-  int points = 0;
+  int points = 0;           ///< reference points in front of the camera at level 0
+  int inliers = 0;          ///< of them, residual within the cutoff at level 0
+  int visible = 0;          ///< reference points that project into the image at the fit
   double flow_t = 0;      ///< RMS optical flow caused by translation only (px)
   double flow_rt = 0;     ///< RMS optical flow caused by rotation and translation (px)
 };
@@ -90,9 +92,9 @@ class Tracker {
 };
 
 /// Share of the reference points still in view that a fit explains (inliers / visible points;
-/// 0 when none is visible). A right fit explains nearly all of them (0.83-1.0 on the shared real
-/// sequences); points that left the view do not count against it.
-inline double explainedShare(const TrackResult& r) { return r.visible_ratio > 0 ? r.inlier_ratio / r.visible_ratio : 0.0; }
+/// 0 when none is visible; at most 1). A right fit explains nearly all of them (0.83-1.0 on the
+/// shared real sequences); points that left the view do not count against it.
+inline double explainedShare(const TrackResult& r) { return r.visible > 0 ? static_cast<double>(r.inliers) / r.visible : 0.0; }
 
 /// Tracks `cur` from each of `starts` (with brightness a, b) and keeps in `best` the fit that
 /// explains the largest share of the visible points: a fit replaces the kept one only when it is
