@@ -107,6 +107,18 @@ void System::skipFrame(size_t index, int64_t t_ns) {
 }
 
 namespace {
+// Six starting guesses: `guess` turned by `angle` radians about each camera axis, either way
+// (+x, -x, +y, -y, +z, -z).
+std::vector<SE3> rotatedAround(const SE3& guess, double angle) {
+  std::vector<SE3> out;
+  for (int k = 0; k < 6; ++k) {
+    Vec6 d = Vec6::Zero();
+    d[3 + k / 2] = (k % 2 ? -1 : 1) * angle;
+    out.push_back(SE3::exp(d) * guess);
+  }
+  return out;
+}
+
 // The 8-bit image the corner detector and the initialiser's KLT need: the image itself, or a
 // float (irradiance) image rounded and clipped to 0..255.
 cv::Mat grey8(const cv::Mat& image) {
@@ -633,10 +645,9 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index, T
   }
   if (!best.ok) {
     // Small rotations around the constant-velocity guess.
-    for (int k = 0; k < 6 && !best.ok; ++k) {
-      Vec6 d = Vec6::Zero();
-      d[3 + k / 2] = (k % 2 ? -1 : 1) * 0.02;
-      const TrackResult r = tracker_->track(pyr, SE3::exp(d) * hyps[0], last_a_, last_b_);
+    for (const SE3& start : rotatedAround(hyps[0], 0.02)) {
+      if (best.ok) break;
+      const TrackResult r = tracker_->track(pyr, start, last_a_, last_b_);
       if (r.ok && r.rmse < best.rmse) {
         best = r;
         won = TrackHypothesis::RotatedGuess;
@@ -666,13 +677,8 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index, T
   // around the constant-velocity guess, and 1.5 and 3 times the last motion. The fit that
   // explains the most of the visible points is kept.
   if (options_.tracker_min_explained > 0 && best.ok && recent_rmse_ > 0 && explainedShare(best) < options_.tracker_min_explained) {
-    std::vector<SE3> starts;
-    for (double angle : {0.02, 0.05})
-      for (int k = 0; k < 6; ++k) {
-        Vec6 d = Vec6::Zero();
-        d[3 + k / 2] = (k % 2 ? -1 : 1) * angle;
-        starts.push_back(SE3::exp(d) * hyps[0]);
-      }
+    std::vector<SE3> starts = rotatedAround(hyps[0], 0.02);
+    for (const SE3& start : rotatedAround(hyps[0], 0.05)) starts.push_back(start);
     const size_t n_rotated = starts.size();
     for (double m : {1.5, 3.0}) starts.push_back(SE3::exp(m * vel.log()) * T_last_ref_);
     const double before = explainedShare(best);
