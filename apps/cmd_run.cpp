@@ -57,13 +57,12 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     const dsmloop::RunSummary s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress);
     std::printf("frames %zu, tracked %zu, keyframes %zu, points %zu, lost %d, skipped %d, %.1f frames/s\n", s.frames,
                 s.frames_tracked, s.keyframes, s.points, s.lost, s.skipped, s.fps);
-    const bool parallax = s.init_reason == "not enough parallax" || s.init_reason == "triangulation angles too small";
     if (s.frames_tracked == 0)
-      std::printf("not initialised in %zu frames: %s%s\n", s.frames, s.init_reason.c_str(),
-                  parallax ? " (the camera must move sideways or forwards, not only turn, for a first map)" : "");
+      std::printf("not initialised in %zu frames: %s%s\n", s.frames, dsmloop::toString(s.init_failure),
+                  dsmloop::needsTranslation(s.init_failure) ? " (the camera must move sideways or forwards, not only turn, for a first map)" : "");
     else if (!s.initialised)
       std::printf("no map at the end of the sequence (%s; re-initialisation: %s)\n", s.lost ? "tracking was lost" : "not initialised",
-                  s.init_reason.c_str());
+                  dsmloop::toString(s.init_failure));
     if (s.has_ape) std::printf("APE (Sim3-aligned) against the dataset's ground truth: rmse %.4f m over %zu poses\n", s.ape_rmse, s.ape_n);
     std::printf("results in %s\n", s.out_dir.c_str());
     exit_code = 0;

@@ -8,6 +8,23 @@
 
 namespace dsmloop {
 
+const char* toString(InitFailure f) {
+  switch (f) {
+    case InitFailure::None: return "";
+    case InitFailure::TooFewCorners: return "too few corners to track";
+    case InitFailure::LostTracks: return "lost the initialisation tracks";
+    case InitFailure::NotEnoughParallax: return "not enough parallax";
+    case InitFailure::EssentialFailed: return "essential matrix failed";
+    case InitFailure::TooFewInliers: return "too few essential-matrix inliers";
+    case InitFailure::TooFewTriangulated: return "too few triangulated points";
+    case InitFailure::SmallAngles: return "triangulation angles too small";
+    case InitFailure::FirstMapTooSmall: return "the first map had too few points";
+    case InitFailure::TrackingLost: return "tracking was lost";
+    case InitFailure::TooFewFrames: return "too few frames";
+  }
+  return "unknown";
+}
+
 Initializer::Initializer(const PinholeCamera& cam, const InitializerOptions& options) : cam_(cam), options_(options) {
   options_.check();
 }
@@ -27,7 +44,7 @@ InitResult Initializer::addFrame(const cv::Mat& image) {
   InitResult res;
   ++frames_;
   if (pts_prev_.size() < static_cast<size_t>(options_.min_tracks)) {
-    res.reason = "too few corners to track";
+    res.failure = InitFailure::TooFewCorners;
     return res;
   }
   std::vector<cv::Point2f> next;
@@ -53,7 +70,7 @@ InitResult Initializer::addFrame(const cv::Mat& image) {
   pts_prev_.swap(p2);
   prev_ = image.clone();
   if (pts_prev_.size() < static_cast<size_t>(options_.min_tracks)) {
-    res.reason = "lost the initialisation tracks";
+    res.failure = InitFailure::LostTracks;
     return res;
   }
   std::vector<double> flow;
@@ -62,7 +79,7 @@ InitResult Initializer::addFrame(const cv::Mat& image) {
   const double med_flow = flow[flow.size() / 2];
   const double min_flow = options_.min_parallax_px * cam_.width / 752.0;
   if (med_flow < min_flow) {
-    res.reason = "not enough parallax";
+    res.failure = InitFailure::NotEnoughParallax;
     return res;
   }
   // Essential matrix on normalised coordinates.
@@ -75,7 +92,7 @@ InitResult Initializer::addFrame(const cv::Mat& image) {
   const double thr = options_.essential_px / cam_.fx;
   cv::Mat E = cv::findEssentialMat(n1, n2, cv::Mat::eye(3, 3, CV_64F), cv::RANSAC, 0.999, thr, mask);
   if (E.empty() || E.rows != 3) {
-    res.reason = "essential matrix failed";
+    res.failure = InitFailure::EssentialFailed;
     return res;
   }
   cv::Mat R, t, tri;
@@ -83,7 +100,7 @@ InitResult Initializer::addFrame(const cv::Mat& image) {
   res.inliers = inl;
   const double min_ratio = retry_ ? std::min(options_.min_inlier_ratio, options_.retry_min_inlier_ratio) : options_.min_inlier_ratio;
   if (inl < options_.min_tracks || inl < min_ratio * static_cast<double>(n1.size())) {
-    res.reason = "too few essential-matrix inliers";
+    res.failure = InitFailure::TooFewInliers;
     return res;
   }
   Mat3 Re;
@@ -108,13 +125,13 @@ InitResult Initializer::addFrame(const cv::Mat& image) {
     angles.push_back(ang);
   }
   if (depths.size() < static_cast<size_t>(options_.min_tracks)) {
-    res.reason = "too few triangulated points";
+    res.failure = InitFailure::TooFewTriangulated;
     return res;
   }
   std::vector<double> a = angles;
   std::nth_element(a.begin(), a.begin() + static_cast<long>(a.size() / 2), a.end());
   if (a[a.size() / 2] * 180.0 / M_PI < options_.min_angle_deg) {
-    res.reason = "triangulation angles too small";
+    res.failure = InitFailure::SmallAngles;
     return res;
   }
   std::vector<double> d = depths;

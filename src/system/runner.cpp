@@ -160,8 +160,8 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   sum.lost = system.stats().lost;
   sum.relocalisations = system.stats().relocalisations;
   sum.initialised = system.initialised();
-  sum.init_reason = system.stats().init_reason;
-  if (!sum.initialised && sum.init_reason.empty()) sum.init_reason = "too few frames";
+  sum.init_failure = system.stats().init_failure;
+  if (!sum.initialised && sum.init_failure == InitFailure::None) sum.init_failure = InitFailure::TooFewFrames;
   sum.skipped = static_cast<int>(stream.skippedCount());
   sum.wall_s = wall;
   sum.fps = wall > 0 ? static_cast<double>(done) / wall : 0.0;
@@ -181,7 +181,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["initialisations"] = system.stats().initialisations;
   j["initialisation_attempts"] = system.stats().init_attempts;
   j["initialised_at_end"] = sum.initialised;
-  if (!sum.initialised) j["initialisation_failure"] = sum.init_reason;
+  if (!sum.initialised) j["initialisation_failure"] = toString(sum.init_failure);
   j["relocalisations"] = sum.relocalisations;
   j["photometric_applied"] = config.photometric && !ds->photometric().empty();
   j["wall_s"] = sum.wall_s;

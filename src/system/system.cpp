@@ -175,17 +175,16 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
   }
   pending_.push_back({index, t_ns, image.clone(), exposure});
   const InitResult res = initializer_->addFrame(grey8(image));
-  stats_.init_reason = res.ok ? "the first map had too few points" : res.reason;
+  stats_.init_failure = res.ok ? InitFailure::FirstMapTooSmall : res.failure;
   if (res.ok && bootstrap(res)) {
     ++stats_.initialisations;
-    stats_.init_reason.clear();
+    stats_.init_failure = InitFailure::None;
     spdlog::info("initialised at frame {} ({} frames after the first, {} inliers)", index,
                  initializer_->framesSinceFirst(), res.inliers);
     return;
   }
-  if (initializer_->framesSinceFirst() >= options_.init.max_frames || res.reason == "lost the initialisation tracks" ||
-      res.reason == "too few corners to track") {
-    spdlog::debug("initialisation restarts at frame {}: {}", index, res.reason);
+  if (initializer_->framesSinceFirst() >= options_.init.max_frames || needsNewFirstFrame(res.failure)) {
+    spdlog::debug("initialisation restarts at frame {}: {}", index, toString(res.failure));
     ++stats_.init_attempts;
     initializer_->reset(grey8(image), true);
     // The frames of the failed attempt wait for a pose: tracked backwards once the map exists.
@@ -726,7 +725,7 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
         spdlog::info("relocalised at frame {} against keyframe {} ({} frames after the loss): the map goes on", c.index,
                      ref_ptr_->id, frames_since_loss_ - 1);
         ++stats_.relocalisations;
-        stats_.init_reason.clear();
+        stats_.init_failure = InitFailure::None;
         segment_ = lost_segment_;
         lost_segment_ = -1;
         anchor_T_world_cam_.reset();
@@ -808,7 +807,7 @@ void System::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t
     for (size_t i = 0; i < map_.size(); ++i) map_.keyframe(i).fixed = true;
     state_ = State::Initialising;
     ++stats_.init_attempts;
-    stats_.init_reason = "tracking was lost";
+    stats_.init_failure = InitFailure::TrackingLost;
     initializer_->reset(grey8(image));
     before_init_.clear();
     pending_.clear();

@@ -225,7 +225,7 @@ TEST_F(Pipeline, FramesBeforeALateInitialisationGetPoses) {
   EXPECT_EQ(s.frames, 104u);
   EXPECT_EQ(s.frames_tracked, s.frames);
   EXPECT_TRUE(s.initialised);
-  EXPECT_TRUE(s.init_reason.empty()) << s.init_reason;
+  EXPECT_EQ(s.init_failure, InitFailure::None) << toString(s.init_failure);
   EXPECT_EQ(readFile(out + "/run.json").find("initialisation_failure"), std::string::npos);
   const Trajectory est = readTrajectory(out + "/trajectory.txt");
   ASSERT_EQ(est.size(), 104u);
@@ -252,10 +252,10 @@ TEST_F(Pipeline, StaticCameraIsNotInitialisedAndTheRunSaysWhy) {
   const std::string out = tempDir("static_only_out");
   const RunSummary s = runDataset(dir, cfg, out, false);
   std::printf("static camera: %zu of %zu frames tracked, initialised %d: %s\n", s.frames_tracked, s.frames, s.initialised,
-              s.init_reason.c_str());
+              toString(s.init_failure));
   EXPECT_EQ(s.frames_tracked, 0u);
   EXPECT_FALSE(s.initialised);
-  EXPECT_EQ(s.init_reason, "not enough parallax");
+  EXPECT_EQ(s.init_failure, InitFailure::NotEnoughParallax) << toString(s.init_failure);
   const std::string json = readFile(out + "/run.json");
   EXPECT_NE(json.find("\"initialisation_failure\": \"not enough parallax\""), std::string::npos);
   EXPECT_NE(json.find("\"initialised_at_end\": false"), std::string::npos);
@@ -307,7 +307,7 @@ TEST_F(Pipeline, TrackingLossIsReportedAndTheMapResumed) {
   EXPECT_GE(s.lost, 1);
   EXPECT_EQ(s.relocalisations, s.lost);
   EXPECT_TRUE(s.initialised);
-  EXPECT_TRUE(s.init_reason.empty()) << s.init_reason;
+  EXPECT_EQ(s.init_failure, InitFailure::None) << toString(s.init_failure);
   EXPECT_NE(readFile(out + "/run.json").find("\"relocalisations\": 1"), std::string::npos);
   const Trajectory est = readTrajectory(out + "/trajectory.txt");
   for (int64_t t : covered)

@@ -39,13 +39,34 @@ struct InitializerOptions {
   }
 };
 
+/// Why there is no map (yet): the initialiser's reasons, and the system's own.
+enum class InitFailure {
+  None,                ///< initialised (or nothing tried yet)
+  TooFewCorners,       ///< the first frame has too few corners to track
+  LostTracks,          ///< too few corner tracks survived
+  NotEnoughParallax,   ///< the corners hardly moved (the camera stands still or only turns)
+  EssentialFailed,     ///< no essential matrix
+  TooFewInliers,       ///< too few essential-matrix inliers
+  TooFewTriangulated,  ///< too few corners triangulated in front of both cameras
+  SmallAngles,         ///< triangulation angles too small (the camera only turns)
+  FirstMapTooSmall,    ///< initialised, but too few points got a depth for a first map
+  TrackingLost,        ///< tracking was lost and no new map is made yet
+  TooFewFrames,        ///< the sequence ended before a pair could be tried
+};
+/// One line for users: "not enough parallax", ...
+const char* toString(InitFailure f);
+/// The failure says the camera must translate (it stood still or only turned).
+inline bool needsTranslation(InitFailure f) { return f == InitFailure::NotEnoughParallax || f == InitFailure::SmallAngles; }
+/// The initialiser must start over with a new first frame (its tracks are gone).
+inline bool needsNewFirstFrame(InitFailure f) { return f == InitFailure::TooFewCorners || f == InitFailure::LostTracks; }
+
 struct InitResult {
   bool ok = false;
   SE3 T_cur_first;            ///< pose of the current frame relative to the first (median depth 1)
   double median_depth = 1.0;  ///< of the triangulated corners in the first frame (after scaling: 1)
   double min_depth = 0, max_depth = 0;
   int inliers = 0;
-  std::string reason;         ///< why not (yet)
+  InitFailure failure = InitFailure::None;  ///< why not (yet)
 };
 
 class Initializer {

@@ -37,7 +37,7 @@ struct RunSummary {
   int lost = 0, skipped = 0, dropped = 0;
   int relocalisations = 0;  ///< losses after which the old map was resumed
   bool initialised = false;  ///< the run ended with a map to track against
-  std::string init_reason;   ///< otherwise: the initialiser's last reason (e.g. "not enough parallax")
+  InitFailure init_failure = InitFailure::None;  ///< otherwise: why not (toString: "not enough parallax", ...)
   double wall_s = 0, fps = 0;
   bool has_ape = false;
   double ape_rmse = 0;   ///< against the dataset's ground truth (Sim(3) aligned), when it has one

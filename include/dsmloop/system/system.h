@@ -130,7 +130,7 @@ struct SystemStats {
   int relocalisations = 0;  ///< losses ended by resuming the old map (no new segment)
   int place_queries = 0, place_candidates = 0;
   int init_attempts = 0;         ///< initialisation attempts started (restarts included)
-  std::string init_reason;       ///< while there is no map: the initialiser's last reason for not initialising
+  InitFailure init_failure = InitFailure::None;  ///< while there is no map: why not (the initialiser's last reason)
 };
 
 class System {
