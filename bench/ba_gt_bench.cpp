@@ -31,11 +31,13 @@
 #include "dsmloop/mapping/photometric_ba.h"
 #include "dsmloop/system/system.h"
 #include "dsmloop/util/error.h"
+#include "bench_args.h"
 #include "bench_window_state.h"
 
 #include <tbb/parallel_for.h>
 
 using namespace dsmloop;
+using dsmloop::bench::ArgReader;
 using dsmloop::bench::restore;
 using dsmloop::bench::save;
 using dsmloop::bench::WindowState;
@@ -48,32 +50,25 @@ struct Args {
   bool reverse = false, focal = false;
 };
 
-[[noreturn]] void usage() {
-  std::fprintf(stderr,
-               "usage: ba_gt_bench DATASET [--frames N] [--every K] [--reverse] [--from F] [--to F] [--iterations I] [--focal]\n");
-  std::exit(2);
-}
+constexpr const char* kUsage =
+    "usage: ba_gt_bench DATASET [--frames N] [--every K] [--reverse] [--from F] [--to F] [--iterations I] [--focal]";
 
 Args parse(int argc, char** argv) {
   Args a;
-  for (int i = 1; i < argc; ++i) {
-    const std::string s = argv[i];
-    auto val = [&]() -> std::string { if (i + 1 >= argc) usage(); return argv[++i]; };
-    if (s == "--frames") a.frames = std::atoi(val().c_str());
-    else if (s == "--every") a.every = std::max(1, std::atoi(val().c_str()));
-    else if (s == "--iterations") a.iterations = std::max(1, std::atoi(val().c_str()));
-    else if (s == "--from") a.from = std::atol(val().c_str());
-    else if (s == "--to") a.to = std::atol(val().c_str());
-    else if (s == "--reverse") a.reverse = true;
-    else if (s == "--focal") a.focal = true;
-    else if (!s.empty() && s[0] == '-') usage();
-    else if (a.dataset.empty()) a.dataset = s;
-    else usage();
+  ArgReader r(argc, argv, kUsage);
+  while (r.next()) {
+    if (r.is("--frames")) a.frames = r.intValue(1);
+    else if (r.is("--every")) a.every = r.intValue(1);
+    else if (r.is("--iterations")) a.iterations = r.intValue(1);
+    else if (r.is("--from")) a.from = r.longValue(0);
+    else if (r.is("--to")) a.to = r.longValue(-1);
+    else if (r.is("--reverse")) a.reverse = true;
+    else if (r.is("--focal")) a.focal = true;
+    else r.positional(a.dataset);
   }
-  if (a.dataset.empty() || a.frames < 1) usage();
+  if (a.dataset.empty()) r.usage();
   return a;
 }
-
 
 double angleDeg(const SE3& T) { return 2.0 * std::acos(std::min(1.0, std::abs(T.quat().w()))) * 180.0 / M_PI; }
 

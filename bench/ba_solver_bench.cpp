@@ -17,10 +17,12 @@
 #include "dsmloop/mapping/photometric_ba_ceres.h"
 #include "dsmloop/system/system.h"
 #include "dsmloop/util/error.h"
+#include "bench_args.h"
 #include "bench_window_state.h"
 #include "dsmloop/util/timer.h"
 
 using namespace dsmloop;
+using dsmloop::bench::ArgReader;
 using dsmloop::bench::restore;
 using dsmloop::bench::save;
 using dsmloop::bench::WindowState;
@@ -33,27 +35,22 @@ struct Args {
   double tol = -1;
 };
 
-[[noreturn]] void usage() {
-  std::fprintf(stderr, "usage: ba_solver_bench DATASET [--frames N] [--every K] [--reverse] [--threads T] [--sparse] [--tol X]\n");
-  std::exit(2);
-}
+constexpr const char* kUsage =
+    "usage: ba_solver_bench DATASET [--frames N] [--every K] [--reverse] [--threads T] [--sparse] [--tol X]";
 
 Args parse(int argc, char** argv) {
   Args a;
-  for (int i = 1; i < argc; ++i) {
-    const std::string s = argv[i];
-    auto val = [&]() -> std::string { if (i + 1 >= argc) usage(); return argv[++i]; };
-    if (s == "--frames") a.frames = std::atoi(val().c_str());
-    else if (s == "--every") a.every = std::max(1, std::atoi(val().c_str()));
-    else if (s == "--threads") a.threads = std::max(1, std::atoi(val().c_str()));
-    else if (s == "--reverse") a.reverse = true;
-    else if (s == "--sparse") a.sparse = true;
-    else if (s == "--tol") a.tol = std::atof(val().c_str());
-    else if (!s.empty() && s[0] == '-') usage();
-    else if (a.dataset.empty()) a.dataset = s;
-    else usage();
+  ArgReader r(argc, argv, kUsage);
+  while (r.next()) {
+    if (r.is("--frames")) a.frames = r.intValue(1);
+    else if (r.is("--every")) a.every = r.intValue(1);
+    else if (r.is("--threads")) a.threads = r.intValue(1);
+    else if (r.is("--reverse")) a.reverse = true;
+    else if (r.is("--sparse")) a.sparse = true;
+    else if (r.is("--tol")) a.tol = r.doubleValue();
+    else r.positional(a.dataset);
   }
-  if (a.dataset.empty() || a.frames < 1) usage();
+  if (a.dataset.empty()) r.usage();
   return a;
 }
 

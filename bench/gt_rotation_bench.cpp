@@ -28,8 +28,10 @@
 #include "dsmloop/io/dataset.h"
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/util/error.h"
+#include "bench_args.h"
 
 using namespace dsmloop;
+using dsmloop::bench::ArgReader;
 
 namespace {
 struct Args {
@@ -39,34 +41,21 @@ struct Args {
   int features = 3000;
 };
 
-[[noreturn]] void usage() {
-  std::fprintf(stderr, "usage: gt_rotation_bench DATASET [--from F] [--to T] [--steps 1,2,4] [--features N] [--est TRAJ]\n");
-  std::exit(2);
-}
+constexpr const char* kUsage =
+    "usage: gt_rotation_bench DATASET [--from F] [--to T] [--steps 1,2,4] [--features N] [--est TRAJ]";
 
 Args parse(int argc, char** argv) {
   Args a;
-  for (int i = 1; i < argc; ++i) {
-    const std::string s = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) usage();
-      return argv[++i];
-    };
-    if (s == "--from") a.from = std::atol(next().c_str());
-    else if (s == "--to") a.to = std::atol(next().c_str());
-    else if (s == "--features") a.features = std::atoi(next().c_str());
-    else if (s == "--est") a.est = next();
-    else if (s == "--steps") {
-      a.steps.clear();
-      std::stringstream ss(next());
-      for (std::string tok; std::getline(ss, tok, ',');) a.steps.push_back(std::atoi(tok.c_str()));
-    } else if (!s.empty() && s[0] == '-') usage();
-    else if (a.dataset.empty()) a.dataset = s;
-    else usage();
+  ArgReader r(argc, argv, kUsage);
+  while (r.next()) {
+    if (r.is("--from")) a.from = r.longValue(0);
+    else if (r.is("--to")) a.to = r.longValue(-1);
+    else if (r.is("--features")) a.features = r.intValue(100);
+    else if (r.is("--est")) a.est = r.value();
+    else if (r.is("--steps")) a.steps = r.intList(1);
+    else r.positional(a.dataset);
   }
-  if (a.dataset.empty() || a.features < 100 || a.steps.empty()) usage();
-  for (int s : a.steps)
-    if (s < 1) usage();
+  if (a.dataset.empty()) r.usage();
   return a;
 }
 

@@ -30,9 +30,11 @@
 #include "dsmloop/place/vocabulary.h"
 #include "dsmloop/util/error.h"
 #include "dsmloop/util/timer.h"
+#include "bench_args.h"
 
 namespace fs = std::filesystem;
 using namespace dsmloop;
+using dsmloop::bench::ArgReader;
 
 namespace {
 
@@ -54,44 +56,35 @@ struct Args {
   CornerOptions corners;  ///< --min-score, --fast-threshold, --cell-share for experiments
 };
 
-[[noreturn]] void usage() {
-  std::fprintf(stderr,
-               "usage: place_bench speed [--vocab FILE] [--images DIR]\n"
-               "       place_bench pr DATASET --out CSV [--vocab FILE] [--every N] [--gap N]\n"
-               "                  [--features corners|orb] [--max-dist M] [--max-angle DEG]\n"
-               "                  [--min-score S] [--fast-threshold T] [--cell-share F]  (corner options)\n");
-  std::exit(2);
-}
+constexpr const char* kUsage =
+    "usage: place_bench speed [--vocab FILE] [--images DIR]\n"
+    "       place_bench pr DATASET --out CSV [--vocab FILE] [--every N] [--gap N]\n"
+    "                  [--features corners|orb] [--max-dist M] [--max-angle DEG]\n"
+    "                  [--min-score S] [--fast-threshold T] [--cell-share F]  (corner options)";
 
 Args parse(int argc, char** argv) {
   Args a;
-  if (argc < 2) usage();
+  ArgReader r(argc, argv, kUsage, 2);
+  if (argc < 2) r.usage();
   a.mode = argv[1];
-  for (int i = 2; i < argc; ++i) {
-    const std::string s = argv[i];
-    auto next = [&]() -> std::string {
-      if (i + 1 >= argc) usage();
-      return argv[++i];
-    };
-    if (s == "--vocab") a.vocab = next();
-    else if (s == "--images") a.images = next();
-    else if (s == "--out") a.out = next();
-    else if (s == "--features") a.features = next();
-    else if (s == "--every") a.every = std::stoi(next());
-    else if (s == "--gap") a.gap = std::stoi(next());
-    else if (s == "--max-dist") a.max_dist = std::stod(next());
-    else if (s == "--max-angle") a.max_angle = std::stod(next());
-    else if (s == "--min-score") a.corners.min_score = std::stod(next());
-    else if (s == "--fast-threshold") a.corners.fast_threshold = std::stoi(next());
-    else if (s == "--cell-share") a.corners.max_cell_share = std::stod(next());
-    else if (!s.empty() && s[0] != '-' && a.dataset.empty()) a.dataset = s;
-    else usage();
+  while (r.next()) {
+    if (r.is("--vocab")) a.vocab = r.value();
+    else if (r.is("--images")) a.images = r.value();
+    else if (r.is("--out")) a.out = r.value();
+    else if (r.is("--features")) a.features = r.value();
+    else if (r.is("--every")) a.every = r.intValue(1);
+    else if (r.is("--gap")) a.gap = r.intValue(1);
+    else if (r.is("--max-dist")) a.max_dist = r.doubleValue();
+    else if (r.is("--max-angle")) a.max_angle = r.doubleValue();
+    else if (r.is("--min-score")) a.corners.min_score = r.doubleValue();
+    else if (r.is("--fast-threshold")) a.corners.fast_threshold = r.intValue();
+    else if (r.is("--cell-share")) a.corners.max_cell_share = r.doubleValue();
+    else r.positional(a.dataset);
   }
-  if (a.mode != "speed" && a.mode != "pr") usage();
-  if (a.mode == "pr" && (a.dataset.empty() || a.out.empty())) usage();
-  if (a.features != "corners" && a.features != "orb") usage();
-  if (a.every < 1 || a.gap < 1) usage();
-  try {
+  if (a.mode != "speed" && a.mode != "pr") r.usage();
+  if (a.mode == "pr" && (a.dataset.empty() || a.out.empty())) r.usage();
+  if (a.features != "corners" && a.features != "orb") r.usage();
+    try {
     a.corners.check();
   } catch (const InputError& e) {
     std::fprintf(stderr, "place_bench: %s\n", e.what());
