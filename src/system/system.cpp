@@ -10,6 +10,7 @@
 #include <opencv2/core.hpp>
 
 #include "dsmloop/io/trajectory.h"
+#include "dsmloop/system/motion_model.h"
 #include "dsmloop/system/window_rule.h"
 
 namespace dsmloop {
@@ -625,7 +626,7 @@ TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index, T
   // velocity is per frame, so it is scaled by the ratio of the gaps.
   const double gap_now = std::abs(static_cast<double>(index) - static_cast<double>(last_index_));
   const double gap_last = std::abs(static_cast<double>(last_index_) - static_cast<double>(prev_index_));
-  if (gap_now >= 1 && gap_last >= 1 && gap_now != gap_last) vel = SE3::exp((gap_now / gap_last) * vel.log());
+  if (gap_now >= 1) vel = motionOver(vel, gap_last, gap_now);
   std::vector<SE3> hyps;
   hyps.push_back(vel * T_last_ref_);
   hyps.push_back(T_last_ref_);
@@ -704,7 +705,9 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
     return r.T_cur_ref.isFinite() && r.points >= 100 && r.rmse <= max_rmse && r.inlier_ratio >= 0.2 &&
            std::abs(r.a) < options_.tracker.max_affine_a;
   };
-  const SE3 vel = T_last_ref_ * T_prev_ref_.inverse();
+  // The last motion per frame (the last two tracked frames may be more than one apart).
+  const double gap_last = std::abs(static_cast<double>(last_index_) - static_cast<double>(prev_index_));
+  const SE3 vel = motionOver(T_last_ref_ * T_prev_ref_.inverse(), gap_last, 1.0);
   auto trackFrom = [&](const SE3& start, double a, double b) {
     TrackResult r = tracker_->track(pyr, start, a, b);
     if (r.rmse < 1e8) r = tracker_->track(pyr, r.T_cur_ref, r.a, r.b);  // a far start converges in two rounds
@@ -748,7 +751,8 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
       }
     }
   }
-  const double k = static_cast<double>(frames_since_loss_ + 1);  // frames since the last tracked one
+  // Frames since the last tracked one (by index: frames dropped upstream count too).
+  const double k = std::max(1.0, std::abs(static_cast<double>(index) - static_cast<double>(last_index_)));
   TrackResult best;
   best.rmse = 1e9;
   for (const SE3& h : {T_last_ref_, SE3::exp(k * vel.log()) * T_last_ref_, SE3::exp(0.5 * k * vel.log()) * T_last_ref_}) {
