@@ -40,17 +40,19 @@ void writePly(const std::string& path, const Map& map, const PinholeCamera& cam)
 void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& frames) {
   std::ofstream out(path);
   if (!out) throw InputError(path, "cannot write");
-  out << "# frame,timestamp_s,tracked,keyframe,ref_keyframe,rmse,inlier_ratio,visible_ratio,flow_t_px,flow_rt_px,rel_gain_a,hypothesis\n";
+  out << "# frame,timestamp_s,tracked,keyframe,ref_keyframe,rmse,inlier_ratio,visible_ratio,flow_t_px,flow_rt_px,rel_gain_a,hypothesis,explained\n";
   char buf[128];
   for (const FrameRecord& r : frames) {
     std::snprintf(buf, sizeof buf, "%.9f", nsToSec(r.t_ns));
     out << r.index << ',' << buf << ',' << (r.tracked ? 1 : 0) << ',' << (r.keyframe ? 1 : 0) << ',' << r.ref_kf << ',';
     if (r.tracked && r.hypothesis) {
       std::snprintf(buf, sizeof buf, "%.3f,%.3f,%.3f,%.2f,%.2f,%.4f,", r.rmse, r.inlier_ratio, r.visible_ratio, r.flow_t, r.flow_rt, r.a);
-      out << buf << toString(*r.hypothesis) << '\n';
+      char tail[32];
+      std::snprintf(tail, sizeof tail, ",%.3f", r.explained);
+      out << buf << toString(*r.hypothesis) << tail << '\n';
     } else {
       // Frames of the initialisation (tracked from its two keyframes) and frames without a pose.
-      out << ",,,,,," << (r.tracked ? "initialisation" : "none") << '\n';
+      out << ",,,,,," << (r.tracked ? "initialisation" : "none") << ",\n";
     }
   }
 }

@@ -154,13 +154,20 @@ TEST_F(Pipeline, SyntheticRoomApeUnderOnePercentOfPath) {
     std::vector<std::string> f;
     std::stringstream ls(line);
     for (std::string tok; std::getline(ls, tok, ',');) f.push_back(tok);
-    ASSERT_EQ(f.size(), 12u) << line;
+    if (!line.empty() && line.back() == ',') f.push_back("");  // an empty last field
+    ASSERT_EQ(f.size(), 13u) << line;
     EXPECT_EQ(std::stoul(f[0]), rows) << "rows in play order";
     tracked += f[2] == "1";
     keyframes += f[3] == "1";
     if (f[2] == "1" && f[11] != "initialisation") {
-      const double inl = std::stod(f[6]), vis = std::stod(f[7]);
-      EXPECT_TRUE(inl >= 0 && inl <= vis + 1e-9 && vis <= 1.0) << line;
+      // Shares of different sets: inliers of the points in front of the camera, points in view of
+      // all, inliers of the points in view (at most 1: the inliers are among them).
+      const double inl = std::stod(f[6]), vis = std::stod(f[7]), expl = std::stod(f[12]);
+      EXPECT_TRUE(inl >= 0 && inl <= 1.0 && vis >= 0 && vis <= 1.0) << line;
+      EXPECT_TRUE(expl >= 0 && expl <= 1.0 + 1e-9) << line;
+      EXPECT_GT(expl, 0.5) << "a tracked frame of the synthetic room explains most of its view: " << line;
+    } else {
+      EXPECT_EQ(f[12], "") << line;
     }
     ++rows;
   }

@@ -107,6 +107,7 @@ struct FrameRecord {
   // optical flow and relative gain against the reference, and which motion hypothesis won
   // (none for frames posed by the initialiser).
   double inlier_ratio = 0, visible_ratio = 0, flow_t = 0, flow_rt = 0, a = 0;
+  double explained = 0;  ///< inliers / reference points still in view (explainedShare)
   std::optional<TrackHypothesis> hypothesis;
   bool keyframe = false;  ///< the frame became a keyframe
 
@@ -121,6 +122,7 @@ struct FrameRecord {
     flow_t = fit.flow_t;
     flow_rt = fit.flow_rt;
     a = fit.a;
+    explained = explainedShare(fit);
     hypothesis = how;
   }
 };
