@@ -6,7 +6,7 @@
 #   bench/subsampled_bench.sh [OUT_DIR] [CONFIG.yaml] [STEPS]
 # STEPS defaults to "2 3 4" for KITTI and "3 5 8" for the desk ("K:2,3 D:3,5" picks them).
 # Prints one markdown row per sequence and direction: frames with a pose, losses, keyframes,
-# APE RMSE after Sim(3) alignment (`dsmloop eval --align sim3`, as evo_ape -as), frames/s.
+# APE RMSE after Sim(3) alignment (`dsmloop eval --gt COPY --align sim3`, as evo_ape -as), frames/s.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-out/bench_subsampled}
@@ -28,16 +28,6 @@ def link(src, dst):
 if os.path.isdir(kitti):
     times = [l for l in open(kitti + '/times.txt').read().split('\n') if l.strip()]
     poses = [l for l in open(kitti + '/poses.txt').read().split('\n') if l.strip()]
-    # KITTI poses.txt has no timestamps: a TUM copy (times.txt's) lets a run with lost frames be
-    # evaluated by timestamp.
-    with open(out + '/kitti_gt_tum.txt', 'w') as f:
-        import math
-        for t, p in zip(times, poses):
-            m = [float(x) for x in p.split()]
-            R = [[m[0], m[1], m[2]], [m[4], m[5], m[6]], [m[8], m[9], m[10]]]
-            w = math.sqrt(max(1e-12, 1 + R[0][0] + R[1][1] + R[2][2])) / 2
-            q = ((R[2][1] - R[1][2]) / (4 * w), (R[0][2] - R[2][0]) / (4 * w), (R[1][0] - R[0][1]) / (4 * w), w)
-            f.write('%s %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n' % ((t.strip(), m[3], m[7], m[11]) + q))
     for s in [int(x) for x in ks.split()]:
         d = '%s/kitti_every%d' % (out, s)
         os.makedirs(d + '/image_0', exist_ok=True)
@@ -69,14 +59,15 @@ echo "|---|---|---|---|---|---|---|"
 for ds in "$OUT"/kitti_every* "$OUT"/desk_every*; do
   [ -d "$ds" ] || continue
   name=$(basename "$ds")
-  case $name in kitti*) gt="$OUT/kitti_gt_tum.txt";; *) gt="$ds/groundtruth_tum.txt";; esac
   for dir in forwards backwards; do
     o="$OUT/run_${name}_$dir"; rm -rf "$o"
     extra=(); [ $dir = backwards ] && extra=(--reverse)
     if ! "$BIN" run "$ds" --out "$o" --no-progress "${cfg_args[@]}" "${extra[@]}" > "$o.log" 2>&1; then
       echo "| $name | $dir | FAILED: $(tail -1 "$o.log") | | | | |"; continue
     fi
-    ape=$("$BIN" eval --gt "$gt" --est "$o/trajectory.txt" --align sim3 --json 2>/dev/null |
+    # The copy itself is the ground truth: `dsmloop eval` reads its poses with their timestamps,
+    # so a run with lost frames is scored on the frames it posed.
+    ape=$("$BIN" eval --gt "$ds" --est "$o/trajectory.txt" --align sim3 --json 2>/dev/null |
           /usr/bin/python3 -c 'import json,sys; print("%.4f" % json.load(sys.stdin)["ape"]["rmse"])' 2>/dev/null || echo "-")
     /usr/bin/python3 -c "import json; j=json.load(open('$o/run.json')); print('| $name | $dir | %d/%d | %d | %d | $ape | %.1f |' % (j['frames_tracked'], j['frames'], j['lost'], j['keyframes'], j['fps']))"
   done
