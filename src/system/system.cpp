@@ -618,15 +618,20 @@ const char* toString(TrackHypothesis h) {
   return "unknown";
 }
 
+SE3 System::lastMotionOver(double frames) const {
+  // The last motion (cur_from_prev, in ref frame terms) spans the gap between the last two
+  // tracked frames, which frames dropped upstream (--realtime) make longer than one.
+  const double gap_last = std::abs(static_cast<double>(last_index_) - static_cast<double>(prev_index_));
+  return motionOver(T_last_ref_ * T_prev_ref_.inverse(), gap_last, frames);
+}
+
 TrackResult System::trackWithHypotheses(const ImagePyramid& pyr, size_t index, TrackHypothesis* winner) {
   TrackHypothesis won = TrackHypothesis::ConstantVelocity;
-  // Motion hypotheses relative to the reference: constant velocity, none, half, double.
-  SE3 vel = T_last_ref_ * T_prev_ref_.inverse();  // last motion (cur_from_prev), in ref frame terms
-  // Frames dropped since the last tracked one (--realtime) or between the last two: the constant
-  // velocity is per frame, so it is scaled by the ratio of the gaps.
+  // Motion hypotheses relative to the reference: constant velocity, none, half, double; the
+  // constant velocity over the frames since the last tracked one (more than one when frames were
+  // dropped).
   const double gap_now = std::abs(static_cast<double>(index) - static_cast<double>(last_index_));
-  const double gap_last = std::abs(static_cast<double>(last_index_) - static_cast<double>(prev_index_));
-  if (gap_now >= 1) vel = motionOver(vel, gap_last, gap_now);
+  const SE3 vel = gap_now >= 1 ? lastMotionOver(gap_now) : T_last_ref_ * T_prev_ref_.inverse();
   std::vector<SE3> hyps;
   hyps.push_back(vel * T_last_ref_);
   hyps.push_back(T_last_ref_);
@@ -705,9 +710,7 @@ bool System::relocalise(const ImagePyramid& pyr, size_t index) {
     return r.T_cur_ref.isFinite() && r.points >= 100 && r.rmse <= max_rmse && r.inlier_ratio >= 0.2 &&
            std::abs(r.a) < options_.tracker.max_affine_a;
   };
-  // The last motion per frame (the last two tracked frames may be more than one apart).
-  const double gap_last = std::abs(static_cast<double>(last_index_) - static_cast<double>(prev_index_));
-  const SE3 vel = motionOver(T_last_ref_ * T_prev_ref_.inverse(), gap_last, 1.0);
+  const SE3 vel = lastMotionOver(1.0);  // the last motion per frame
   auto trackFrom = [&](const SE3& start, double a, double b) {
     TrackResult r = tracker_->track(pyr, start, a, b);
     if (r.rmse < 1e8) r = tracker_->track(pyr, r.T_cur_ref, r.a, r.b);  // a far start converges in two rounds

@@ -203,6 +203,9 @@ class System {
   /// (`covisible_of_ref`: those keyframes when already known, else computed).
   std::unique_ptr<Tracker> makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref = nullptr);
   TrackResult trackWithHypotheses(const ImagePyramid& pyr, size_t index, TrackHypothesis* winner = nullptr);
+  /// The last frame-to-frame motion of the tracking (T_last_ref_ after T_prev_ref_), continued
+  /// at constant velocity over `frames` frames.
+  SE3 lastMotionOver(double frames) const;
   bool bootstrap(const InitResult& init);
   void track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure);
   Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
