@@ -28,9 +28,10 @@ for dir in forwards backwards; do
     if ! "$BIN" run "$DS" --out "$o" --no-progress "${cfg_args[@]}" "${extra[@]}" > "$o.log" 2>&1; then
       apes+=("FAILED"); continue
     fi
-    a=$(grep -o 'rmse [0-9.]*' "$o.log" | head -1 | cut -d' ' -f2 || true)
-    apes+=("${a:--}")
-    full=$((full + $(/usr/bin/python3 -c "import json; j=json.load(open('$o/run.json')); print(int(j['frames_tracked']==j['frames']))")))
+    # run.json has the APE (ape_sim3, when the dataset has ground truth) and the frame counts.
+    read -r a f < <(/usr/bin/python3 -c "import json; j=json.load(open('$o/run.json')); a=j.get('ape_sim3'); print('%.4f' % a['rmse'] if a else '-', int(j['frames_tracked']==j['frames']))")
+    apes+=("$a")
+    full=$((full + f))
   done
   stats=$(printf '%s\n' "${apes[@]}" | /usr/bin/python3 -c '
 import sys
