@@ -42,6 +42,7 @@ struct ObsLin {
   int n = 0;
   Mat84 Mt;
   Vec4d md;  // depth: J_d,k = md^T z_k
+  Vec4d mc;  // focal log-scale: J_c,k = mc^T z_k (the pattern moves with the centre)
   Mat4d Z;
   Vec4d zr;
 };
@@ -109,6 +110,12 @@ bool evalObs(const MapPoint& p, const float* host_i, const Keyframe& host, const
   // The host's Jacobian is the target's times hostFromTarget() of the pair.
   out->md.setZero();
   out->md.head<2>() = Jproj * dpt_drho;
+  // Focal lengths scaled by exp(c) (cx, cy fixed): the host ray's x and y scale by exp(-c), the
+  // projection's by exp(c).
+  const Vec3 dpt_dc = -R * Vec3(ray.x(), ray.y(), 0.0);
+  out->mc.setZero();
+  out->mc[0] = camL.fx * X + camL.fx * iz * (dpt_dc.x() - X * dpt_dc.z());
+  out->mc[1] = camL.fy * Y + camL.fy * iz * (dpt_dc.y() - Y * dpt_dc.z());
   return true;
 }
 
@@ -153,6 +160,7 @@ struct PRef {
 // Linearisation of one point: its contributions to the frame system and its depth terms.
 struct PointLin {
   double Hdd = 0, bd = 0;
+  double Hdc = 0;  // d^2E / d depth d focal (with the focal variable)
   std::vector<std::pair<int, Vec8>> Hfd;  // (variable frame, d^2E / d frame d depth)
 };
 
@@ -198,12 +206,13 @@ ObservationJacobian observationJacobian(const MapPoint& point, double idepth, co
     out.J_target.row(k) = (ol.Mt * z).transpose();
     out.J_host.row(k) = out.J_target.row(k) * A;
     out.J_idepth[k] = ol.md.dot(z);
+    out.J_focal[k] = ol.mc.dot(z);
   }
   return out;
 }
 
-BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const PinholeCamera& cam,
-                                    const BundleAdjustmentOptions& o, size_t targets_only) {
+BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const PinholeCamera& cam_given,
+                                    const BundleAdjustmentOptions& o, size_t targets_only, double* focal_log_scale) {
   BundleAdjustmentReport rep;
   const int nf = static_cast<int>(window.size());
   if (nf < 2) return rep;
@@ -215,7 +224,19 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   for (int i = 0; i < nf; ++i)
     if (!W(i).fixed) var[static_cast<size_t>(i)] = nv++;
   if (nv == 0) return rep;
-  const int N = 8 * nv;
+  // With a focal variable it is the last one: the log of the focal lengths' scale relative to the
+  // given calibration (fx, fy times exp(c); cx, cy as given), with a prior towards 0.
+  const bool with_focal = focal_log_scale != nullptr && o.focal_prior > 0;
+  double fc = focal_log_scale ? *focal_log_scale : 0.0;
+  bool focal_frozen = false;
+  const int NF = 8 * nv;
+  const int N = NF + (with_focal ? 1 : 0);
+  auto cameraAt = [&](double c) {
+    PinholeCamera k = cam_given;
+    k.fx *= std::exp(c);
+    k.fy *= std::exp(c);
+    return k;
+  };
 
   std::vector<PRef> pts;
   const int n_hosts = nf - static_cast<int>(std::min(targets_only, window.size()));
@@ -237,12 +258,10 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   for (int i = 0; i < nf; ++i) top = std::min(top, W(i).pyramid.levels() - 1);
   top = std::max(top, 0);
   int level = 0;
-  PinholeCamera camL = cam;
   std::vector<std::array<float, kPatternSize>> hostI;  // at a coarse level (level 0: the points' own)
   auto hostIntensities = [&](size_t i) { return level == 0 ? pts[i].p->intensity.data() : hostI[i].data(); };
   auto setLevel = [&](int l) {
     level = l;
-    camL = cam.scaled(l);
     if (l == 0) return;
     hostI.resize(np);
     const float sc = 1.0f / static_cast<float>(1 << l);
@@ -269,7 +288,9 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     std::vector<PointLin> plin;
     std::vector<int> good, seen;
   };
-  auto evaluate = [&](const std::vector<FrameState>& S, const std::vector<float>& ids, bool set_mask, Pass& P) {
+  auto evaluate = [&](const std::vector<FrameState>& S, const std::vector<float>& ids, double c_state, bool set_mask, Pass& P) {
+    const PinholeCamera cam = cameraAt(c_state);
+    const PinholeCamera camL = cam.scaled(level);
     std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
     for (int h = 0; h < nf; ++h)
       for (int t = 0; t < nf; ++t) {
@@ -286,6 +307,9 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     // Per chunk and (host, target) pair: the target-side system of that pair's observations.
     std::vector<std::vector<Mat8>> Hp(nchunks, std::vector<Mat8>(static_cast<size_t>(nf * nf), Mat8::Zero()));
     std::vector<std::vector<Vec8>> gp(nchunks, std::vector<Vec8>(static_cast<size_t>(nf * nf), Vec8::Zero()));
+    // With the focal variable: per chunk and pair the target-side coupling to it, and its own terms.
+    std::vector<std::vector<Vec8>> hcp(with_focal ? nchunks : 0, std::vector<Vec8>(static_cast<size_t>(nf * nf), Vec8::Zero()));
+    std::vector<double> Hcc(nchunks, 0.0), gcc(nchunks, 0.0);
     P.plin.assign(np, PointLin());
     P.good.assign(np, 0);
     P.seen.assign(np, 0);
@@ -341,6 +365,13 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
           }
           const Vec4d Zmd = ol.Z * ol.md;
           const Vec8 Jtd = ol.Mt * Zmd;
+          if (with_focal) {
+            const Vec4d Zmc = ol.Z * ol.mc;
+            Hcc[c] += ol.mc.dot(Zmc);
+            gcc[c] += ol.mc.dot(ol.zr);
+            if (vh >= 0 || vt >= 0) hcp[c][pr].noalias() += ol.Mt * Zmc;
+            pl.Hdc += ol.md.dot(Zmc);
+          }
           if (vt >= 0) pl.Hfd.push_back({vt, Jtd});
           if (vh >= 0) Jhd_sum.noalias() += A[pr].transpose() * Jtd;
           pl.Hdd += ol.md.dot(Zmd);
@@ -361,6 +392,16 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
         Vec8 gs = Vec8::Zero();
         for (size_t c = 0; c < nchunks; ++c) { Hs += Hp[c][pr]; gs += gp[c][pr]; }
         const Mat8& Ap = A[pr];
+        if (with_focal) {
+          Vec8 hc = Vec8::Zero();
+          for (size_t c = 0; c < nchunks; ++c) hc += hcp[c][pr];
+          if (vt >= 0) { P.H.block<8, 1>(8 * vt, NF) += hc; P.H.block<1, 8>(NF, 8 * vt) += hc.transpose(); }
+          if (vh >= 0) {
+            const Vec8 hh = Ap.transpose() * hc;
+            P.H.block<8, 1>(8 * vh, NF) += hh;
+            P.H.block<1, 8>(NF, 8 * vh) += hh.transpose();
+          }
+        }
         if (vt >= 0) {
           P.H.block<8, 8>(8 * vt, 8 * vt) += Hs;
           P.g.segment<8>(8 * vt) += gs;
@@ -380,6 +421,10 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     P.sum_sq = 0;
     P.n = 0;
     for (size_t c = 0; c < nchunks; ++c) { P.energy += Ec[c]; P.sum_sq += SQc[c]; P.n += Nc[c]; }
+    if (with_focal) {
+      for (size_t c = 0; c < nchunks; ++c) { P.H(NF, NF) += Hcc[c]; P.g[NF] += gcc[c]; }
+      P.energy += o.focal_prior * c_state * c_state;
+    }
     for (int f = 0; f < nf; ++f)
       P.energy += o.affine_prior_a * S[static_cast<size_t>(f)].a * S[static_cast<size_t>(f)].a +
                   o.affine_prior_b * S[static_cast<size_t>(f)].b * S[static_cast<size_t>(f)].b;
@@ -391,7 +436,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     setLevel(lvl);
     if (lvl < top)
       for (auto& a : active) std::fill(a.begin(), a.end(), 0);
-    evaluate(st, idepth, true, cur);
+    evaluate(st, idepth, fc, true, cur);
     if (lvl == top) {
       rep.initial_rms = rmsOf(cur);
       rep.initial_energy = cur.energy;
@@ -412,6 +457,10 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
         g[8 * vf + 6] += o.affine_prior_a * st[static_cast<size_t>(f)].a;
         g[8 * vf + 7] += o.affine_prior_b * st[static_cast<size_t>(f)].b;
       }
+      if (with_focal) {
+        H(NF, NF) += o.focal_prior;
+        g[NF] += o.focal_prior * fc;
+      }
       bool accepted = false;
       // Damping retries: several on the first iteration; later a rejected step means the window is
       // converged as far as this linearisation can take it.
@@ -428,12 +477,37 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
             for (const auto& [fa, va] : pl.Hfd) {
               sc[c].segment<8>(8 * fa).noalias() += va * (pl.bd / hd);
               for (const auto& [fb, vb] : pl.Hfd) Sc[c].block<8, 8>(8 * fa, 8 * fb).noalias() += va * (vb.transpose() / hd);
+              if (with_focal) {
+                Sc[c].block<8, 1>(8 * fa, NF).noalias() += va * (pl.Hdc / hd);
+                Sc[c].block<1, 8>(NF, 8 * fa).noalias() += va.transpose() * (pl.Hdc / hd);
+              }
+            }
+            if (with_focal) {
+              Sc[c](NF, NF) += pl.Hdc * pl.Hdc / hd;
+              sc[c][NF] += pl.Hdc * pl.bd / hd;
             }
           }
         });
         Eigen::MatrixXd Hs = H;
         Eigen::VectorXd gs = g;
         for (size_t c = 0; c < nchunks; ++c) { Hs -= Sc[c]; gs -= sc[c]; }
+        if (with_focal && lvl == 0 && it == 0 && attempt == 0) {
+          // What the window knows of the focal scale with every other variable free: its
+          // marginal information (the Schur complement of the frames in the depth-reduced system,
+          // without the focal priors).
+          Eigen::MatrixXd Hff = Hs.topLeftCorner(NF, NF);
+          for (int k = 0; k < NF; ++k) Hff(k, k) += 1e-9 + 1e-6 * Hff(k, k);
+          const Eigen::VectorXd hfc = Hs.block(0, NF, NF, 1);
+          rep.focal_information = Hs(NF, NF) - o.focal_prior - hfc.dot(Hff.ldlt().solve(hfc));
+          focal_frozen = !(rep.focal_information >= o.focal_min_information);
+        }
+        if (with_focal && focal_frozen) {
+          // Too little of it in this window: the focal scale stays as it is.
+          Hs.row(NF).setZero();
+          Hs.col(NF).setZero();
+          Hs(NF, NF) = 1.0;
+          gs[NF] = 0.0;
+        }
         for (int k = 0; k < N; ++k) Hs(k, k) += lambda * H(k, k) + 1e-9;
         const Eigen::VectorXd dx = -Hs.ldlt().solve(gs);
         if (!dx.allFinite()) { lambda *= 10; continue; }
@@ -452,18 +526,21 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
           if (pl.Hdd >= 1e-10) {
             double s = pl.bd;
             for (const auto& [fa, va] : pl.Hfd) s += va.dot(dx.segment<8>(8 * fa));
+            if (with_focal) s += pl.Hdc * dx[NF];
             nid += -s / (pl.Hdd * (1.0 + lambda));
           }
           if (!(nid > 1e-4)) nid = std::max(1e-4, 0.5 * static_cast<double>(idepth[i]));
           idn[i] = static_cast<float>(nid);
         }
+        const double fc_new = with_focal ? fc + dx[NF] : fc;
         Pass trial;
-        evaluate(st_new, idn, false, trial);
+        evaluate(st_new, idn, fc_new, false, trial);
         if (trial.energy < cur.energy) {
           accepted = true;
           const double rel = (cur.energy - trial.energy) / std::max(cur.energy, 1e-12);
           st = std::move(st_new);
           idepth = std::move(idn);
+          fc = fc_new;
           cur = std::move(trial);
           rep.final_rms = rmsOf(cur);
           rep.final_energy = cur.energy;
@@ -477,6 +554,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
       if (!accepted) break;
     }
   }
+  if (with_focal) *focal_log_scale = fc;
   for (int f = 0; f < nf; ++f) {
     if (var[static_cast<size_t>(f)] < 0) continue;
     Keyframe& k = W(f);

@@ -201,15 +201,23 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
 
 std::vector<Keyframe*> System::window() { return window_; }
 
+PinholeCamera System::camera() const {
+  PinholeCamera k = cam_;
+  k.fx *= std::exp(focal_log_scale_);
+  k.fy *= std::exp(focal_log_scale_);
+  return k;
+}
+
 std::optional<double> System::visibleShare(const Keyframe& k, const SE3& T_new_world, size_t stride, double border) const {
   const SE3 T_nk = T_new_world * k.T_world_cam;
+  const PinholeCamera cam = camera();
   int seen = 0, n = 0;
   for (size_t j = 0; j < k.points.size(); j += stride) {
     const MapPoint& p = k.points[j];
     if (p.outlier) continue;
     ++n;
-    const Vec3 X = T_nk * (cam_.unproject(Vec2(p.u, p.v)) / p.idepth);
-    if (X.z() > 1e-3 && cam_.inImage(cam_.project(X), border)) ++seen;
+    const Vec3 X = T_nk * (cam.unproject(Vec2(p.u, p.v)) / p.idepth);
+    if (X.z() > 1e-3 && cam.inImage(cam.project(X), border)) ++seen;
   }
   if (n == 0) return std::nullopt;
   return static_cast<double>(seen) / n;
@@ -326,6 +334,7 @@ void System::traceAndActivate(Keyframe& target, int min_traces) {
   std::vector<Keyframe*> win = window();
   const PyramidLevel& T = target.pyramid.level(0);
   const EpipolarOptions& eo = options_.epipolar;
+  const PinholeCamera cam = camera();
   size_t active = 0;
   for (Keyframe* k : win)
     for (const MapPoint& p : k->points) active += p.outlier ? 0 : 1;
@@ -350,7 +359,7 @@ void System::traceAndActivate(Keyframe& target, int min_traces) {
   tbb::parallel_for(tbb::blocked_range<size_t>(0, jobs.size(), 64), [&](const tbb::blocked_range<size_t>& r) {
     for (size_t j = r.begin(); j != r.end(); ++j) {
       const Job& jb = jobs[j];
-      results[j] = searchEpipolar(jb.host->candidates[jb.idx], cam_, T, jb.T_th, jb.alpha, jb.beta, eo);
+      results[j] = searchEpipolar(jb.host->candidates[jb.idx], cam, T, jb.T_th, jb.alpha, jb.beta, eo);
     }
   });
   for (size_t j = 0; j < jobs.size(); ++j) {
@@ -440,9 +449,11 @@ void System::optimiseWindow() {
     k->last_used = map_.size();
   }
   if (ba_hook_) ba_hook_(win, static_cast<size_t>(n_anchor));
-  const BundleAdjustmentReport rep = bundleAdjust(win, cam_, options_.ba, static_cast<size_t>(n_anchor));
-  spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes", win.size(),
-                rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations, rep.passes);
+  const BundleAdjustmentReport rep =
+      bundleAdjust(win, cam_, options_.ba, static_cast<size_t>(n_anchor), options_.ba.focal_prior > 0 ? &focal_log_scale_ : nullptr);
+  spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes, focal info {:.3g} focal x{:.4f}",
+                win.size(), rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations,
+                rep.passes, rep.focal_information, std::exp(focal_log_scale_));
   if (spdlog::should_log(spdlog::level::debug)) {
     // Which frames the BA saw: window (w), covisible (c) and anchor (a) keyframes by frame index.
     std::string who;
@@ -481,6 +492,7 @@ void System::addToPlaceDatabase(Keyframe& kf, const std::vector<Keyframe*>& near
 
 std::unique_ptr<Tracker> System::makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref) {
   std::vector<ReferencePoint> pts;
+  const PinholeCamera cam = camera();
   const SE3 T_ref_world = ref.T_world_cam.inverse();
   std::vector<Keyframe*> hosts = window();
   for (Keyframe* k : covisible_of_ref ? *covisible_of_ref : covisible(ref, hosts)) hosts.push_back(k);
@@ -488,14 +500,14 @@ std::unique_ptr<Tracker> System::makeTracker(Keyframe& ref, const std::vector<Ke
     const SE3 T_rh = T_ref_world * host->T_world_cam;
     for (const MapPoint& p : host->points) {
       if (p.outlier) continue;
-      const Vec3 X = T_rh * (cam_.unproject(Vec2(p.u, p.v)) / p.idepth);
+      const Vec3 X = T_rh * (cam.unproject(Vec2(p.u, p.v)) / p.idepth);
       if (X.z() <= 1e-3) continue;
-      const Vec2 uv = cam_.project(X);
-      if (!cam_.inImage(uv, 3)) continue;
+      const Vec2 uv = cam.project(X);
+      if (!cam.inImage(uv, 3)) continue;
       pts.push_back({static_cast<float>(uv.x()), static_cast<float>(uv.y()), static_cast<float>(1.0 / X.z())});
     }
   }
-  auto tracker = std::make_unique<Tracker>(cam_, options_.tracker);
+  auto tracker = std::make_unique<Tracker>(cam, options_.tracker);
   tracker->setReference(&ref.pyramid, pts);
   return tracker;
 }

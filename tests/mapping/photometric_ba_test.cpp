@@ -190,6 +190,48 @@ TEST(PhotometricBA, JacobiansMatchNumericDifferentiation) {
   std::printf("Jacobians: worst geometric error %.2e, worst numeric error %.3f (of |gradient| |duv|)\n", worst_geo, worst_num);
 }
 
+// The focal column (c = log of a common scale of fx and fy; the host ray and the projection
+// both change): against the numeric derivative of the centre's projection (the BA's geometric
+// form, 1e-3) and of every pattern residual (the tolerance of the test above).
+TEST(PhotometricBA, FocalJacobianMatchesNumericDifferentiation) {
+  const JacobianSetup s = jacobianSetup();
+  const BundleAdjustmentOptions o;
+  const PyramidLevel& L = s.target.pyramid.level(0);
+  const auto scaled = [&](double c) {
+    PinholeCamera k = s.cam;
+    k.fx *= std::exp(c);
+    k.fy *= std::exp(c);
+    return k;
+  };
+  const double eps = 2e-4;
+  int checked = 0;
+  for (const MapPoint& p : s.points) {
+    const ObservationJacobian j = observationJacobian(p, s.host, s.target, s.cam, o);
+    const ObservationJacobian ja = observationJacobian(p, s.host, s.target, scaled(eps), o);
+    const ObservationJacobian jb = observationJacobian(p, s.host, s.target, scaled(-eps), o);
+    ASSERT_TRUE(j.valid && ja.valid && jb.valid);
+    const SE3 T_th = s.target.T_world_cam.inverse() * s.host.T_world_cam;
+    const auto uvAt = [&](double c) {
+      const PinholeCamera k = scaled(c);
+      return k.project(T_th * (k.unproject(Vec2(p.u, p.v)) / static_cast<double>(p.idepth)));
+    };
+    const Vec2 duv = (uvAt(eps) - uvAt(-eps)) / (2 * eps);
+    const Vec2 uv = uvAt(0);
+    EXPECT_GT(duv.norm(), 1.0);  // the focal length moves the projection here
+    for (int k = 0; k < kPatternSize; ++k) {
+      const Eigen::Vector3f d = interpolateDI(L.data(), static_cast<float>(uv.x()) + kPattern[k][0],
+                                              static_cast<float>(uv.y()) + kPattern[k][1], L.width);
+      const Vec2 g(d[1], d[2]);
+      const double scale = g.norm() * duv.norm();
+      EXPECT_LE(std::abs(j.J_focal[k] - g.dot(duv)), 1e-3 * scale + 1e-9) << "row " << k;
+      const double num = (ja.residuals[k] - jb.residuals[k]) / (2 * eps);
+      EXPECT_LE(std::abs(j.J_focal[k] - num), 0.04 * scale + 1e-6) << "row " << k << ": analytic " << j.J_focal[k] << " numeric " << num;
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, 12 * kPatternSize);
+}
+
 TEST(PhotometricBA, AffineJacobiansAreExact) {
   // r = I_t - b_t - alpha (I_h - b_h), alpha = exp(a_t - a_h) e_t / e_h.
   const JacobianSetup s = jacobianSetup();
@@ -422,4 +464,111 @@ TEST(PhotometricBA, CoarseLevelsWidenTheConvergenceBasin) {
   EXPECT_LT(t2, 2.5e-3);
   EXPECT_LT(r2, 0.05);
   EXPECT_GT(t0, 2 * t2);
+}
+
+// Focal self-calibration (ba.focal_prior): keyframes that turn by a few degrees, rendered with
+// the test camera, adjusted with a camera whose focal lengths are 2 % too long. Turning makes
+// the focal length observable (a pure translation does not).
+namespace {
+BASetup turningSetup() {
+  BASetup s;
+  const SE3 base = odo_test::basePose();
+  s.truth = {base, base * odo_test::motion(0.03, 0, 0.01, 0, 2.5 * kDeg, 0), base * odo_test::motion(0.06, 0.005, 0.02, 0.8 * kDeg, 5 * kDeg, 0),
+             base * odo_test::motion(0.09, 0.01, 0.03, 1.2 * kDeg, 7.5 * kDeg, 0.5 * kDeg)};
+  std::mt19937 rng(5);
+  std::normal_distribution<float> N(0.f, 1.f);
+  for (size_t i = 0; i < s.truth.size(); ++i) {
+    auto kf = std::make_unique<Keyframe>();
+    kf->id = static_cast<int>(i);
+    const auto f = odo_test::synth().renderAt(s.truth[i]);
+    kf->pyramid = ImagePyramid(f.image, 2);
+    kf->T_world_cam = s.truth[i];
+    kf->fixed = i == 0;
+    std::vector<float> tid;
+    if (i < 2) {
+      const PyramidLevel& L = kf->pyramid.level(0);
+      for (const auto& px : gridPoints(L, 16, 8, 12.f)) {
+        const float id = odo_test::trueIdepth(f.depth, px.x(), px.y());
+        if (id <= 0.f) continue;
+        MapPoint p;
+        p.u = static_cast<float>(px.x());
+        p.v = static_cast<float>(px.y());
+        p.idepth = id * std::max(0.5f, 1.f + 0.02f * N(rng));
+        for (int k = 0; k < kPatternSize; ++k) {
+          p.intensity[static_cast<size_t>(k)] = interpolateDI(L.data(), p.u + kPattern[k][0], p.v + kPattern[k][1], L.width)[0];
+          p.weight[static_cast<size_t>(k)] = 1.f;
+        }
+        kf->points.push_back(p);
+        tid.push_back(id);
+      }
+    }
+    s.true_idepth.push_back(tid);
+    s.kfs.push_back(std::move(kf));
+  }
+  return s;
+}
+
+PinholeCamera focalScaled(double s) {
+  PinholeCamera c = odo_test::camera();
+  c.fx *= s;
+  c.fy *= s;
+  return c;
+}
+
+double focalAfterBA(BASetup& s, const PinholeCamera& cam, const BundleAdjustmentOptions& o, BundleAdjustmentReport* rep) {
+  std::vector<Keyframe*> window;
+  for (auto& k : s.kfs) window.push_back(k.get());
+  double c = 0.0;
+  *rep = bundleAdjust(window, cam, o, 0, &c);
+  return c;
+}
+}  // namespace
+
+TEST(PhotometricBA, FocalSelfCalibrationRecoversAFocalLengthTwoPercentOff) {
+  BundleAdjustmentOptions o;
+  o.iterations = 20;
+  o.focal_prior = 1e3;
+  BASetup s = turningSetup();
+  ASSERT_GT(s.kfs[0]->points.size(), 300u);
+  BundleAdjustmentReport rep;
+  const double c = focalAfterBA(s, focalScaled(1.02), o, &rep);
+  // The images' focal length is 1 / 1.02 of the given one: c = log(1 / 1.02) = -0.0198.
+  std::printf("focal: given x1.02, estimated x%.4f (true %.4f); information %.3g; rms %.2f -> %.2f\n", 1.02 * std::exp(c),
+              1.0, rep.focal_information, rep.initial_rms, rep.final_rms);
+  EXPECT_NEAR(1.02 * std::exp(c), 1.0, 0.004);
+  EXPECT_GT(rep.focal_information, 0.0);
+  // Without the focal variable the same window fits worse.
+  BASetup f = turningSetup();
+  std::vector<Keyframe*> window;
+  for (auto& k : f.kfs) window.push_back(k.get());
+  const BundleAdjustmentReport fixed = bundleAdjust(window, focalScaled(1.02), o);
+  EXPECT_LT(rep.final_rms, fixed.final_rms);
+}
+
+TEST(PhotometricBA, FocalSelfCalibrationStaysAtAGoodCalibration) {
+  BundleAdjustmentOptions o;
+  o.iterations = 20;
+  o.focal_prior = 1e3;
+  BASetup s = turningSetup();
+  BundleAdjustmentReport rep;
+  const double c = focalAfterBA(s, odo_test::camera(), o, &rep);
+  std::printf("focal at the true calibration: x%.4f\n", std::exp(c));
+  EXPECT_LT(std::abs(c), 0.003);
+}
+
+TEST(PhotometricBA, FocalIsHeldWhereTheWindowSaysTooLittleOfIt) {
+  BundleAdjustmentOptions o;
+  o.iterations = 10;
+  o.focal_prior = 1e3;
+  o.focal_min_information = 1e30;
+  BASetup s = turningSetup();
+  BundleAdjustmentReport rep;
+  EXPECT_EQ(focalAfterBA(s, focalScaled(1.02), o, &rep), 0.0);
+  EXPECT_LT(rep.focal_information, 1e30);
+  // No focal variable without a prior, even with a scale passed in.
+  BundleAdjustmentOptions off;
+  off.focal_prior = 0;
+  BASetup t = turningSetup();
+  EXPECT_EQ(focalAfterBA(t, focalScaled(1.02), off, &rep), 0.0);
+  EXPECT_EQ(rep.focal_information, 0.0);
 }

@@ -23,6 +23,15 @@ struct BundleAdjustmentOptions {
   int later_attempts = 2;           ///< damping retries per iteration after the first (5 on the first)
   int coarse_levels = 0;            ///< pyramid levels above 0 optimised first, coarsest first (DSM: 2)
   int coarse_iterations = 2;        ///< LM iterations at each of those levels
+  /// Self-calibration of the focal lengths: weight of the prior on c, the log of their scale
+  /// relative to the given calibration (energy += focal_prior * c^2, in the energy's units:
+  /// grey levels squared; 0: not estimated). Only with a caller that passes the scale
+  /// (bundleAdjust's focal_log_scale; the System does). The focal lengths are observable when
+  /// the camera turns; the prior holds them near the given ones where it does not.
+  double focal_prior = 3e7;
+  /// c is held in a window whose marginal information on it (BundleAdjustmentReport::
+  /// focal_information) is below this (0: never held).
+  double focal_min_information = 0.0;
 
   template <class V>
   void visit(V& v) {
@@ -30,6 +39,7 @@ struct BundleAdjustmentOptions {
     v("affine_prior_a", affine_prior_a); v("affine_prior_b", affine_prior_b);
     v("gradient_weight_c", gradient_weight_c); v("min_relative_decrease", min_relative_decrease);
     v("later_attempts", later_attempts); v("coarse_levels", coarse_levels); v("coarse_iterations", coarse_iterations);
+    v("focal_prior", focal_prior); v("focal_min_information", focal_min_information);
   }
   void check() const {
     requireOption(iterations >= 1, "ba.iterations", "must be >= 1");
@@ -41,6 +51,8 @@ struct BundleAdjustmentOptions {
     requireOption(later_attempts >= 1 && later_attempts <= 10, "ba.later_attempts", "must be in [1, 10]");
     requireOption(coarse_levels >= 0 && coarse_levels <= 4, "ba.coarse_levels", "must be in [0, 4]");
     requireOption(coarse_iterations >= 1, "ba.coarse_iterations", "must be >= 1");
+    requireOption(focal_prior >= 0, "ba.focal_prior", "must be >= 0");
+    requireOption(focal_min_information >= 0, "ba.focal_min_information", "must be >= 0");
   }
 };
 
@@ -55,6 +67,7 @@ struct BundleAdjustmentReport {
   int points = 0;
   int outliers_removed = 0;
   int passes = 0;  ///< evaluations of all observations (the cost unit)
+  double focal_information = 0;  ///< with the focal variable: its marginal information in the window at the start
 };
 
 /// Residuals of one observation (a point of `host` seen in `target`) and their Jacobians, as the
@@ -72,6 +85,8 @@ struct ObservationJacobian {
   Eigen::Matrix<double, kPatternSize, 8> J_host = Eigen::Matrix<double, kPatternSize, 8>::Zero();
   Eigen::Matrix<double, kPatternSize, 8> J_target = Eigen::Matrix<double, kPatternSize, 8>::Zero();
   Eigen::Matrix<double, kPatternSize, 1> J_idepth = Eigen::Matrix<double, kPatternSize, 1>::Zero();
+  /// With respect to c, the log of a common scale of fx and fy (the focal self-calibration).
+  Eigen::Matrix<double, kPatternSize, 1> J_focal = Eigen::Matrix<double, kPatternSize, 1>::Zero();
 };
 
 /// The BA's linearisation of one observation at the keyframes' current poses and light.
@@ -87,7 +102,11 @@ ObservationJacobian observationJacobian(const MapPoint& p, double idepth, const 
 /// Optimises the keyframes in `window` (those with fixed == true keep their pose and light) and
 /// the points they host. Every keyframe in `window` serves as a target for every point. The last
 /// `targets_only` keyframes of `window` (fixed ones) are targets only: their points are left out.
+/// With `focal_log_scale` (in: the current estimate, out: the optimised one) and
+/// options.focal_prior > 0 the focal lengths are optimised too: fx and fy of `cam` times
+/// exp(*focal_log_scale), the principal point as given.
 BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const PinholeCamera& cam,
-                                    const BundleAdjustmentOptions& options, size_t targets_only = 0);
+                                    const BundleAdjustmentOptions& options, size_t targets_only = 0,
+                                    double* focal_log_scale = nullptr);
 
 }  // namespace dsmloop

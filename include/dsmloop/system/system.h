@@ -165,6 +165,11 @@ class System {
   const SystemStats& stats() const { return stats_; }
   const StageTimings& timings() const { return timings_; }
   bool initialised() const { return state_ == State::Tracking; }
+  /// The camera as the map uses it: the given one with the focal lengths the BA has estimated
+  /// (ba.focal_prior > 0; else the given one). Mapping-side state: read it after finish().
+  PinholeCamera camera() const;
+  /// log(estimated / given focal length) (0 unless ba.focal_prior > 0).
+  double focalLogScale() const { return focal_log_scale_; }
 
  private:
   enum class State { Initialising, Tracking };
@@ -228,7 +233,8 @@ class System {
   /// `newest`'s view: DSM's covisible part of the Local Map Covisibility Window.
   std::vector<Keyframe*> covisible(const Keyframe& newest, const std::vector<Keyframe*>& temporal);
 
-  PinholeCamera cam_;
+  PinholeCamera cam_;  ///< the given calibration
+  double focal_log_scale_ = 0;  ///< focal self-calibration (mapping thread): camera() = cam_ scaled by exp(this)
   SystemOptions options_;
   Map map_;
   std::unique_ptr<Tracker> tracker_;
