@@ -277,13 +277,37 @@ std::vector<Eigen::Vector2i> gridPoints(const PyramidLevel& L, int cell, int bor
 // Three keyframes 4 cm apart sideways (and 2 cm forward for the last); 0 and 2 fixed at the truth
 // (that fixes the gauge and the scale), 1 free with a perturbed pose. Points hosted by 0 and 1
 // with the true inverse depth times (1 + N(0, depth_noise)).
+// Points on a grid of the keyframe's level 0 at their true inverse depth times (1 + noise N(0, 1)),
+// pattern intensities from the image; returns the true inverse depths.
+template <class Depth>
+std::vector<float> addGridPoints(Keyframe& kf, const Depth& depth, float noise, std::mt19937& rng) {
+  std::normal_distribution<float> N(0.f, 1.f);
+  std::vector<float> tid;
+  const PyramidLevel& L = kf.pyramid.level(0);
+  for (const auto& px : gridPoints(L, 16, 8, 12.f)) {
+    const float id = odo_test::trueIdepth(depth, px.x(), px.y());
+    if (id <= 0.f) continue;
+    MapPoint p;
+    p.u = static_cast<float>(px.x());
+    p.v = static_cast<float>(px.y());
+    p.idepth = id * std::max(0.5f, 1.f + noise * N(rng));
+    for (int k = 0; k < kPatternSize; ++k) {
+      p.intensity[static_cast<size_t>(k)] = interpolateDI(L.data(), p.u + kPattern[k][0], p.v + kPattern[k][1], L.width)[0];
+      p.weight[static_cast<size_t>(k)] = 1.f;
+    }
+    p.grad_sq = L.grad_sq[static_cast<size_t>(px.y()) * L.width + px.x()];
+    kf.points.push_back(p);
+    tid.push_back(id);
+  }
+  return tid;
+}
+
 BASetup baSetup(double depth_noise, const SE3& pose_error, int levels = 2) {
   BASetup s;
   const PinholeCamera cam = odo_test::camera();
   const SE3 base = odo_test::basePose();
   s.truth = {base, base * odo_test::motion(0.04, 0, 0), base * odo_test::motion(0.08, -0.01, 0.02)};
   std::mt19937 rng(11);
-  std::normal_distribution<float> N(0.f, 1.f);
   for (size_t i = 0; i < s.truth.size(); ++i) {
     auto kf = std::make_unique<Keyframe>();
     kf->id = static_cast<int>(i);
@@ -291,27 +315,7 @@ BASetup baSetup(double depth_noise, const SE3& pose_error, int levels = 2) {
     kf->pyramid = ImagePyramid(f.image, levels);
     kf->T_world_cam = s.truth[i];
     kf->fixed = i != 1;
-    std::vector<float> tid;
-    if (i < 2) {
-      const PyramidLevel& L = kf->pyramid.level(0);
-      for (const auto& px : gridPoints(L, 16, 8, 12.f)) {
-        const float id = odo_test::trueIdepth(f.depth, px.x(), px.y());
-        if (id <= 0.f) continue;
-        MapPoint p;
-        p.u = static_cast<float>(px.x());
-        p.v = static_cast<float>(px.y());
-        p.idepth = id * std::max(0.5f, 1.f + static_cast<float>(depth_noise) * N(rng));
-        for (int k = 0; k < kPatternSize; ++k) {
-          const Eigen::Vector3f d = interpolateDI(L.data(), p.u + kPattern[k][0], p.v + kPattern[k][1], L.width);
-          p.intensity[static_cast<size_t>(k)] = d[0];
-          p.weight[static_cast<size_t>(k)] = 1.f;
-        }
-        p.grad_sq = L.grad_sq[static_cast<size_t>(px.y()) * L.width + px.x()];
-        kf->points.push_back(p);
-        tid.push_back(id);
-      }
-    }
-    s.true_idepth.push_back(tid);
+    s.true_idepth.push_back(i < 2 ? addGridPoints(*kf, f.depth, static_cast<float>(depth_noise), rng) : std::vector<float>());
     s.kfs.push_back(std::move(kf));
   }
   s.kfs[1]->T_world_cam = s.truth[1] * pose_error;
@@ -476,7 +480,6 @@ BASetup turningSetup() {
   s.truth = {base, base * odo_test::motion(0.03, 0, 0.01, 0, 2.5 * kDeg, 0), base * odo_test::motion(0.06, 0.005, 0.02, 0.8 * kDeg, 5 * kDeg, 0),
              base * odo_test::motion(0.09, 0.01, 0.03, 1.2 * kDeg, 7.5 * kDeg, 0.5 * kDeg)};
   std::mt19937 rng(5);
-  std::normal_distribution<float> N(0.f, 1.f);
   for (size_t i = 0; i < s.truth.size(); ++i) {
     auto kf = std::make_unique<Keyframe>();
     kf->id = static_cast<int>(i);
@@ -484,25 +487,7 @@ BASetup turningSetup() {
     kf->pyramid = ImagePyramid(f.image, 2);
     kf->T_world_cam = s.truth[i];
     kf->fixed = i == 0;
-    std::vector<float> tid;
-    if (i < 2) {
-      const PyramidLevel& L = kf->pyramid.level(0);
-      for (const auto& px : gridPoints(L, 16, 8, 12.f)) {
-        const float id = odo_test::trueIdepth(f.depth, px.x(), px.y());
-        if (id <= 0.f) continue;
-        MapPoint p;
-        p.u = static_cast<float>(px.x());
-        p.v = static_cast<float>(px.y());
-        p.idepth = id * std::max(0.5f, 1.f + 0.02f * N(rng));
-        for (int k = 0; k < kPatternSize; ++k) {
-          p.intensity[static_cast<size_t>(k)] = interpolateDI(L.data(), p.u + kPattern[k][0], p.v + kPattern[k][1], L.width)[0];
-          p.weight[static_cast<size_t>(k)] = 1.f;
-        }
-        kf->points.push_back(p);
-        tid.push_back(id);
-      }
-    }
-    s.true_idepth.push_back(tid);
+    s.true_idepth.push_back(i < 2 ? addGridPoints(*kf, f.depth, 0.02f, rng) : std::vector<float>());
     s.kfs.push_back(std::move(kf));
   }
   return s;
