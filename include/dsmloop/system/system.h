@@ -166,10 +166,9 @@ class System {
   const StageTimings& timings() const { return timings_; }
   bool initialised() const { return state_ == State::Tracking; }
   /// The camera as the map uses it: the given one with the focal lengths the BA has estimated
-  /// (ba.focal_prior > 0; else the given one). Mapping-side state: read it after finish().
+  /// (ba.focal_prior > 0; else the given one). Mapping-side state: read it after finish(). (A
+  /// segment started after a tracking loss is initialised with the given camera, then refined.)
   PinholeCamera camera() const;
-  /// log(estimated / given focal length) (0 unless ba.focal_prior > 0).
-  double focalLogScale() const { return focal_log_scale_; }
 
  private:
   enum class State { Initialising, Tracking };
