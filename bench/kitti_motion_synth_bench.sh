@@ -3,7 +3,7 @@
 # that is geometry (a 1241x376 pinhole with KITTI 00's intrinsics, its 10 Hz trajectory with the
 # 90-degree turn), none of its image formation. Separates what the real images do from what the
 # motion does.
-#   bench/kitti_motion_synth_bench.sh [KITTI_DIR] [OUT_DIR] [RUNS]
+#   bench/kitti_motion_synth_bench.sh [KITTI_DIR] [OUT_DIR] [RUNS] [CONFIG.yaml]
 # KITTI_DIR defaults to ../shared/data/kitti00_0-199 (skipped with a message when absent). The
 # trajectory is fitted into each scene (`synth` scales it down: the parallax per frame is about
 # 5x smaller than KITTI's, so this is a harder, rotation-dominated case). Renders room and
@@ -15,6 +15,9 @@ cd "$(dirname "$0")/.."
 KITTI=${1:-../shared/data/kitti00_0-199}
 OUT=${2:-out/bench_kitti_motion}
 RUNS=${3:-1}
+CFG=${4:-}
+cfg_args=()
+[ -n "$CFG" ] && cfg_args=(--config "$CFG")
 BIN=build/bin/dsmloop
 if [ ! -f "$KITTI/poses.txt" ] || [ ! -f "$KITTI/times.txt" ] || [ ! -f "$KITTI/calib.txt" ]; then
   echo "kitti_motion_synth_bench: no KITTI sequence with poses.txt, times.txt and calib.txt in $KITTI: skipped"
@@ -53,7 +56,7 @@ for scene in room corridor; do
       for r in $(seq 1 "$RUNS"); do
         o="$OUT/out_${name}${dir:+_rev}_$r"
         rm -rf "$o"
-        if ! "$BIN" run "$ds" $dir --out "$o" --no-progress > "$o.log" 2>&1; then
+        if ! "$BIN" run "$ds" $dir --out "$o" --no-progress "${cfg_args[@]}" > "$o.log" 2>&1; then
           echo "| $name | ${dir:-forwards} | $r | FAILED | - | - |"; continue
         fi
         "$BIN" eval --gt "$ds/groundtruth_tum.txt" --est "$o/trajectory.txt" --align sim3 --json 2>/dev/null > "$o/ape.json"
