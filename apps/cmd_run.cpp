@@ -58,8 +58,8 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     const dsmloop::RunSummary s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress);
     std::printf("frames %zu, tracked %zu, keyframes %zu, points %zu, lost %d, skipped %d, %.1f frames/s\n", s.frames,
                 s.frames_tracked, s.keyframes, s.points, s.lost, s.skipped, s.fps);
-    if (std::abs(s.focal_scale - 1.0) > 1e-4)
-      std::printf("focal lengths refined by the map: x%.4f (fx %.2f, given %.2f)\n", s.focal_scale, s.fx_refined, s.fx_given);
+    if (std::abs(s.focalScale() - 1.0) > 1e-4)
+      std::printf("focal lengths refined by the map: x%.4f (fx %.2f, given %.2f)\n", s.focalScale(), s.fx_refined, s.fx_given);
     if (s.frames_tracked == 0)
       std::printf("not initialised in %zu frames: %s%s\n", s.frames, dsmloop::toString(s.init_failure),
                   dsmloop::needsTranslation(s.init_failure) ? " (the camera must move sideways or forwards, not only turn, for a first map)" : "");

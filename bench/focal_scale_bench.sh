@@ -18,6 +18,7 @@ if [ ! -f "$KITTI/calib.txt" ] || [ ! -f "$KITTI/poses.txt" ]; then
   echo "focal_scale_bench: no KITTI sequence with calib.txt and poses.txt in $KITTI: skipped"; exit 0
 fi
 mkdir -p "$OUT"
+IMAGES=$(ls "$KITTI" | grep -m1 '^image_[01]$')
 cfg_args=()
 [ -n "$CFG" ] && cfg_args=(--config "$CFG")
 echo "| fx, fy scale | forwards APE [m] | backwards APE [m] | refined focal scale fwd / rev | height step fwd / rev |"
@@ -25,7 +26,7 @@ echo "|---|---|---|---|---|"
 for s in $SCALES; do
   d="$OUT/kitti_f$s"
   mkdir -p "$d"
-  ln -sfn "$(cd "$KITTI" && pwd)/$(ls "$KITTI" | grep -m1 '^image_[01]$')" "$d/$(ls "$KITTI" | grep -m1 '^image_[01]$')"
+  ln -sfn "$(cd "$KITTI" && pwd)/$IMAGES" "$d/$IMAGES"
   cp "$KITTI/times.txt" "$KITTI/poses.txt" "$d/"
   /usr/bin/python3 - "$KITTI/calib.txt" "$d/calib.txt" "$s" <<'PY'
 import sys

@@ -231,12 +231,6 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   bool focal_frozen = false;
   const int NF = 8 * nv;
   const int N = NF + (with_focal ? 1 : 0);
-  auto cameraAt = [&](double c) {
-    PinholeCamera k = cam_given;
-    k.fx *= std::exp(c);
-    k.fy *= std::exp(c);
-    return k;
-  };
 
   std::vector<PRef> pts;
   const int n_hosts = nf - static_cast<int>(std::min(targets_only, window.size()));
@@ -289,7 +283,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     std::vector<int> good, seen;
   };
   auto evaluate = [&](const std::vector<FrameState>& S, const std::vector<float>& ids, double c_state, bool set_mask, Pass& P) {
-    const PinholeCamera cam = cameraAt(c_state);
+    const PinholeCamera cam = cam_given.withFocalScale(std::exp(c_state));
     const PinholeCamera camL = cam.scaled(level);
     std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
     for (int h = 0; h < nf; ++h)

@@ -153,7 +153,8 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   if (!kfs.empty()) writeTrajectory(out_dir + "/keyframes.txt", kfs, TrajectoryFormat::Tum);
   else std::ofstream(out_dir + "/keyframes.txt");
   // The map's points through the camera the map was built with (focal lengths as refined).
-  writePly(out_dir + "/map.ply", system.map(), system.camera());
+  const PinholeCamera used = system.camera();
+  writePly(out_dir + "/map.ply", system.map(), used);
   writeTrackingCsv(out_dir + "/tracking.csv", system.frames());
 
   sum.frames = ds->size();
@@ -170,8 +171,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   sum.fps = wall > 0 ? static_cast<double>(done) / wall : 0.0;
   sum.out_dir = out_dir;
   sum.fx_given = cam.fx;
-  sum.fx_refined = system.camera().fx;
-  sum.focal_scale = sum.fx_refined / cam.fx;
+  sum.fx_refined = used.fx;
 
   nlohmann::json j;
   j["dsmloop_version"] = DSMLOOP_VERSION_STRING;
@@ -193,14 +193,11 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["wall_s"] = sum.wall_s;
   j["fps"] = sum.fps;
   j["peak_memory_mib"] = peakMemoryMiB();
-  {
-    // Focal self-calibration (ba.focal_prior): the focal lengths the map ended with.
-    const PinholeCamera used = system.camera();
-    j["camera"] = {{"given", {{"fx", cam.fx}, {"fy", cam.fy}, {"cx", cam.cx}, {"cy", cam.cy}}},
-                   {"refined", {{"fx", used.fx}, {"fy", used.fy}, {"cx", used.cx}, {"cy", used.cy}}},
-                   {"focal_scale", used.fx / cam.fx},
-                   {"self_calibration", config.system.ba.focal_prior > 0}};
-  }
+  // Focal self-calibration (ba.focal_prior): the focal lengths the map ended with.
+  j["camera"] = {{"given", {{"fx", cam.fx}, {"fy", cam.fy}, {"cx", cam.cx}, {"cy", cam.cy}}},
+                 {"refined", {{"fx", used.fx}, {"fy", used.fy}, {"cx", used.cx}, {"cy", used.cy}}},
+                 {"focal_scale", sum.focalScale()},
+                 {"self_calibration", config.system.ba.focal_prior > 0}};
   // Per-keyframe figures of the final map, in one pass.
   size_t dormant = 0, with_candidates = 0, corners = 0, corner_points = 0;
   for (size_t i = 0; i < system.map().size(); ++i) {

@@ -201,12 +201,7 @@ void System::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double
 
 std::vector<Keyframe*> System::window() { return window_; }
 
-PinholeCamera System::camera() const {
-  PinholeCamera k = cam_;
-  k.fx *= std::exp(focal_log_scale_);
-  k.fy *= std::exp(focal_log_scale_);
-  return k;
-}
+PinholeCamera System::camera() const { return cam_.withFocalScale(std::exp(focal_log_scale_)); }
 
 std::optional<double> System::visibleShare(const Keyframe& k, const SE3& T_new_world, size_t stride, double border) const {
   const SE3 T_nk = T_new_world * k.T_world_cam;

@@ -197,12 +197,7 @@ TEST(PhotometricBA, FocalJacobianMatchesNumericDifferentiation) {
   const JacobianSetup s = jacobianSetup();
   const BundleAdjustmentOptions o;
   const PyramidLevel& L = s.target.pyramid.level(0);
-  const auto scaled = [&](double c) {
-    PinholeCamera k = s.cam;
-    k.fx *= std::exp(c);
-    k.fy *= std::exp(c);
-    return k;
-  };
+  const auto scaled = [&](double c) { return s.cam.withFocalScale(std::exp(c)); };
   const double eps = 2e-4;
   int checked = 0;
   for (const MapPoint& p : s.points) {
@@ -493,12 +488,7 @@ BASetup turningSetup() {
   return s;
 }
 
-PinholeCamera focalScaled(double s) {
-  PinholeCamera c = odo_test::camera();
-  c.fx *= s;
-  c.fy *= s;
-  return c;
-}
+PinholeCamera focalScaled(double s) { return odo_test::camera().withFocalScale(s); }
 
 double focalAfterBA(BASetup& s, const PinholeCamera& cam, const BundleAdjustmentOptions& o, BundleAdjustmentReport* rep) {
   std::vector<Keyframe*> window;

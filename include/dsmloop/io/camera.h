@@ -28,6 +28,14 @@ struct PinholeCamera {
   }
   /// The same camera at pyramid level `level` (image size halved per level, pixel centres kept).
   PinholeCamera scaled(int level) const;
+  /// The same camera with fx and fy multiplied by `factor` (principal point and size kept): a
+  /// focal length refined by self-calibration.
+  PinholeCamera withFocalScale(double factor) const {
+    PinholeCamera c = *this;
+    c.fx *= factor;
+    c.fy *= factor;
+    return c;
+  }
   Eigen::Matrix3d K() const;
 };
 

@@ -39,8 +39,8 @@ struct RunSummary {
   bool initialised = false;  ///< the run ended with a map to track against
   InitFailure init_failure = InitFailure::None;  ///< otherwise: why not (toString: "not enough parallax", ...)
   double wall_s = 0, fps = 0;
-  double focal_scale = 1.0;  ///< refined / given focal length (1 without self-calibration)
-  double fx_given = 0, fx_refined = 0;
+  double fx_given = 0, fx_refined = 0;  ///< focal length as given and as the map ended with it
+  double focalScale() const { return fx_given > 0 ? fx_refined / fx_given : 1.0; }
   bool has_ape = false;
   double ape_rmse = 0;   ///< against the dataset's ground truth (Sim(3) aligned), when it has one
   size_t ape_n = 0;
