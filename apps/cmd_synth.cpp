@@ -21,7 +21,8 @@ struct SynthCliArgs {
   std::string scene, trajectory, out, config;
   int frames = 0;
   int64_t seed = 0;
-  bool depth = false, list = false, print_config = false, realistic = false, pinhole = false, force = false;
+  bool depth = false, list = false, print_config = false, realistic = false, pinhole = false, force = false,
+       stereo = false;
   CLI::App* cmd = nullptr;
 };
 
@@ -35,7 +36,8 @@ void printList() {
 
 /// Removes the images of an earlier run (only our own file types, only in our folders).
 void clearOldDataset(const fs::path& root) {
-  for (const fs::path& dir : {root / "mav0" / "cam0" / "data", root / "mav0" / "cam0" / "depth"}) {
+  for (const fs::path& dir : {root / "mav0" / "cam0" / "data", root / "mav0" / "cam0" / "depth",
+                              root / "mav0" / "cam1" / "data", root / "mav0" / "cam1" / "depth"}) {
     std::error_code ec;
     if (!fs::is_directory(dir, ec)) continue;
     for (const auto& e : fs::directory_iterator(dir, ec))
@@ -75,6 +77,7 @@ int runSynth(const SynthCliArgs& a) {
   if (a.cmd->count("--frames")) o.frames = a.frames;
   if (a.cmd->count("--seed")) o.seed = a.seed;
   if (a.depth) o.write_depth = true;
+  if (a.stereo) o.stereo.enabled = true;
   o.check();
   if (a.print_config) {
     std::fputs(jsonToYaml(optionsToJson(o)).c_str(), stdout);
@@ -88,13 +91,16 @@ int runSynth(const SynthCliArgs& a) {
     if (!a.force) throw InputError(a.out, "already holds a dataset (mav0/); pass --force to overwrite it");
     clearOldDataset(root);
   }
-  Progress progress("synth", static_cast<size_t>(o.frames));
-  const synth::SynthResult r =
-      synth::renderDataset(o, a.out, [&](size_t done, size_t) { progress.update(done); });
-  progress.finish();
-  std::printf("wrote %zu frames (%dx%d, %.4g Hz) of scene %s, trajectory %s, to %s in %.1f s (%.1f frames/s)\n",
-              r.frames, o.camera.width, o.camera.height, o.camera.rate_hz, o.scene.name.c_str(),
-              r.trajectory.c_str(), a.out.c_str(), r.wall_s, static_cast<double>(r.frames) / std::max(1e-9, r.wall_s));
+  std::unique_ptr<Progress> progress;  // made at the first report: frames 0 is resolved by then
+  const synth::SynthResult r = synth::renderDataset(o, a.out, [&](size_t done, size_t total) {
+    if (!progress) progress = std::make_unique<Progress>("synth", total);
+    progress->update(done);
+  });
+  if (progress) progress->finish();
+  std::printf("wrote %zu frames%s (%dx%d, %.4g Hz) of scene %s, trajectory %s, to %s in %.1f s (%.1f frames/s)\n",
+              r.frames, r.cameras == 2 ? " x 2 cameras" : "", o.camera.width, o.camera.height, o.camera.rate_hz,
+              o.scene.name.c_str(), r.trajectory.c_str(), a.out.c_str(), r.wall_s,
+              static_cast<double>(r.frames * static_cast<size_t>(r.cameras)) / std::max(1e-9, r.wall_s));
   std::printf("textures: %s\n", r.texture_source.c_str());
   return kExitOk;
 }
@@ -106,7 +112,7 @@ const bool registered = registerCommand("synth", [](CLI::App& root, int& exit_co
       "Render a synthetic sequence with exact ground truth (EuRoC/ASL layout: mav0/cam0/data/*.png, data.csv, "
       "sensor.yaml, mav0/state_groundtruth_estimate0/data.csv, groundtruth_tum.txt, synth_config.yaml).");
   args->cmd = cmd;
-  cmd->add_option("--scene", args->scene, "room|corridor|aliasing (default room)");
+  cmd->add_option("--scene", args->scene, "room|corridor|aliasing|hall|street (default room; hall and street are built around a trajectory file)");
   cmd->add_option("--trajectory", args->trajectory,
                   "circle|figure8|excursion|corridor_laps, or a TUM / EuRoC trajectory file (default circle)");
   cmd->add_option("--frames", args->frames, "number of frames (default 200)");
@@ -117,6 +123,8 @@ const bool registered = registerCommand("synth", [](CLI::App& root, int& exit_co
   cmd->add_flag("--realistic", args->realistic,
                 "auto-exposure, vignetting, gamma response, sensor noise and motion blur");
   cmd->add_flag("--pinhole", args->pinhole, "ideal pinhole camera (no lens distortion)");
+  cmd->add_flag("--stereo", args->stereo,
+                "also render a second camera into mav0/cam1 (EuRoC's cam1 for a 752x480 camera, else 0.54 m to the right)");
   cmd->add_flag("--force", args->force, "overwrite a dataset already in --out");
   cmd->add_flag("--list", args->list, "list the scenes and trajectories");
   cmd->add_flag("--print-config", args->print_config, "print the options as YAML and exit");

@@ -49,12 +49,20 @@ std::unique_ptr<SynthTrajectory> loadTrajectoryFile(const TrajectoryOptions& o, 
   if (!std::filesystem::is_regular_file(o.name, ec))
     throw InputError(o.name, "no such built-in trajectory (" + std::string("circle, figure8, excursion, corridor_laps") +
                                  ") and no such file");
-  const Trajectory traj = readTrajectory(o.name, TrajectoryFormat::Auto);
+  Trajectory traj = readTrajectory(o.name, TrajectoryFormat::Auto);
   if (traj.size() < 2) throw InputError(o.name, "a trajectory needs at least 2 poses");
-  if (traj.by_index) throw InputError(o.name, "KITTI trajectories have no timestamps; use TUM or EuRoC CSV");
+  // Into the renderer's z-up world.
+  const std::string up = o.world_up == "auto" ? (traj.by_index ? "-y" : "z") : o.world_up;
+  if (up == "-y") {
+    // (x, y, z) -> (x, z, -y): the file's -y becomes z.
+    Mat3 R;
+    R << 1, 0, 0, 0, 0, 1, 0, -1, 0;
+    const SE3 T_up_file(R, Vec3::Zero());
+    for (SE3& T : traj.T_world_cam) T = T_up_file * T;
+  }
   std::vector<double> t;
   std::vector<SE3> poses;
-  std::string frame = o.file_frame;
+  std::string frame = traj.by_index && o.file_frame == "auto" ? "camera" : o.file_frame;
   if (frame == "auto") {
     // The reading whose image 'down' (camera y) points most along the world's -z (z is up).
     double down_cam = 0, down_body = 0;
@@ -67,11 +75,14 @@ std::unique_ptr<SynthTrajectory> loadTrajectoryFile(const TrajectoryOptions& o, 
   }
   const SE3 T_body_cam = frame == "euroc_body" ? eurocCam0InBody() : SE3();
   for (size_t i = 0; i < traj.size(); ++i) {
-    t.push_back(nsToSec(traj.t_ns[i] - traj.t_ns[0]));
+    t.push_back(traj.by_index ? static_cast<double>(i) / o.index_rate_hz : nsToSec(traj.t_ns[i] - traj.t_ns[0]));
     poses.push_back(traj.T_world_cam[i] * T_body_cam);
   }
   std::ostringstream desc;
-  desc << "file " << o.name << " (" << traj.size() << " poses, " << t.back() << " s, as " << frame << " poses)";
+  desc << "file " << o.name << " (" << traj.size() << " poses, " << t.back() << " s, as " << frame << " poses";
+  if (traj.by_index) desc << " at " << o.index_rate_hz << " Hz";
+  if (up != "z") desc << ", world up " << up;
+  desc << ")";
   if (o.fit) {
     Vec3 lo = poses[0].translation(), hi = lo;
     for (const SE3& p : poses) {

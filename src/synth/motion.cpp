@@ -13,6 +13,10 @@ void TrajectoryOptions::check() const {
   requireOption(std::isfinite(start_s) && start_s >= 0, "trajectory.start_s", "must be >= 0");
   requireOption(file_frame == "auto" || file_frame == "camera" || file_frame == "euroc_body",
                 "trajectory.file_frame", "must be auto, camera or euroc_body");
+  requireOption(world_up == "auto" || world_up == "z" || world_up == "-y", "trajectory.world_up",
+                "must be auto, z or -y");
+  requireOption(std::isfinite(index_rate_hz) && index_rate_hz > 0 && index_rate_hz <= 10000, "trajectory.index_rate_hz",
+                "must be in (0, 10000]");
 }
 
 std::vector<std::string> trajectoryNames() { return {"circle", "figure8", "excursion", "corridor_laps"}; }

@@ -121,37 +121,54 @@ inline float shade(const CamQuad* quads, const Sample& h, float pixel_angle) {
 }
 }  // namespace
 
+Renderer::Tile Renderer::makeRegion(int x0, int y0, int x1, int y1) const {
+  Tile t;
+  t.x0 = x0;
+  t.y0 = y0;
+  t.x1 = x1;
+  t.y1 = y1;
+  Vec3 axis = Vec3::Zero();
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) {
+      const float* r = camera_.ray(x, y);
+      axis += Vec3(r[0], r[1], r[2]);
+    }
+  axis.normalize();
+  double max_angle = 0, max_pa = 0;
+  for (int y = y0; y < y1; ++y)
+    for (int x = x0; x < x1; ++x) {
+      const float* r = camera_.ray(x, y);
+      const double c = std::clamp(axis.dot(Vec3(r[0], r[1], r[2])), -1.0, 1.0);
+      max_angle = std::max(max_angle, std::acos(c));
+      max_pa = std::max(max_pa, static_cast<double>(camera_.pixelAngle(x, y)));
+    }
+  // Margin: one pixel (sub-pixel rays of edge antialiasing) plus float rounding.
+  t.half = static_cast<float>(max_angle + max_pa + 1e-4);
+  t.cos_half = std::cos(t.half);
+  t.sin_half = std::sin(t.half);
+  for (int i = 0; i < 3; ++i) t.axis[i] = static_cast<float>(axis[i]);
+  return t;
+}
+
+namespace {
+constexpr int kGroup = 8;  // tiles per side of a culling group (128 x 128 pixels)
+}  // namespace
+
 Renderer::Renderer(const Scene& scene, const SynthCamera& camera) : scene_(scene), camera_(camera) {
   if (!scene.finalized()) throw InputError("synth renderer: scene is not finalized");
   const int w = camera.width(), h = camera.height();
   tiles_x_ = (w + kTile - 1) / kTile;
   tiles_y_ = (h + kTile - 1) / kTile;
+  image_ = makeRegion(0, 0, w, h);
+  const int gx = (tiles_x_ + kGroup - 1) / kGroup, gy = (tiles_y_ + kGroup - 1) / kGroup;
+  for (int j = 0; j < gy; ++j)
+    for (int i = 0; i < gx; ++i)
+      groups_.push_back(makeRegion(i * kGroup * kTile, j * kGroup * kTile, std::min(w, (i + 1) * kGroup * kTile),
+                                   std::min(h, (j + 1) * kGroup * kTile)));
   for (int ty = 0; ty < tiles_y_; ++ty)
     for (int tx = 0; tx < tiles_x_; ++tx) {
-      Tile t;
-      t.x0 = tx * kTile;
-      t.y0 = ty * kTile;
-      t.x1 = std::min(w, t.x0 + kTile);
-      t.y1 = std::min(h, t.y0 + kTile);
-      Vec3 axis = Vec3::Zero();
-      for (int y = t.y0; y < t.y1; ++y)
-        for (int x = t.x0; x < t.x1; ++x) {
-          const float* r = camera.ray(x, y);
-          axis += Vec3(r[0], r[1], r[2]);
-        }
-      axis.normalize();
-      double max_angle = 0, max_pa = 0;
-      for (int y = t.y0; y < t.y1; ++y)
-        for (int x = t.x0; x < t.x1; ++x) {
-          const float* r = camera.ray(x, y);
-          const double c = std::clamp(axis.dot(Vec3(r[0], r[1], r[2])), -1.0, 1.0);
-          max_angle = std::max(max_angle, std::acos(c));
-          max_pa = std::max(max_pa, static_cast<double>(camera.pixelAngle(x, y)));
-        }
-      // Margin: one pixel (sub-pixel rays of edge antialiasing) plus float rounding.
-      t.half = static_cast<float>(max_angle + max_pa + 1e-4);
-      t.cos_half = std::cos(t.half);
-      for (int i = 0; i < 3; ++i) t.axis[i] = static_cast<float>(axis[i]);
+      Tile t = makeRegion(tx * kTile, ty * kTile, std::min(w, (tx + 1) * kTile), std::min(h, (ty + 1) * kTile));
+      t.group = (ty / kGroup) * gx + tx / kGroup;
       tiles_.push_back(t);
     }
 }
@@ -228,24 +245,31 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   std::vector<std::vector<int>> cand(static_cast<size_t>(ntiles));
   std::vector<std::vector<float>> cand_near(static_cast<size_t>(ntiles));
   const CamQuad* Q = cq.data();
+  // Conservative: a quad that any (sub-)pixel ray of the region can hit passes.
+  auto mayHit = [](const Tile& region, const CamQuad& q) {
+    if (q.contains_camera) return true;
+    // angle(axis, dir) <= half + ext  <=>  cos(angle) >= cos(half + ext)  (when half + ext < pi)
+    const float cos_sum = region.cos_half * q.cos_ext - region.sin_half * q.sin_ext;
+    const bool wide = region.half + q.ext >= 3.14159f;
+    if (!wide && dot3(region.axis, q.dir) < cos_sum) return false;
+    // The region's cone lies entirely outside one of the quad's edge planes (with a margin).
+    for (int e = 0; e < 4; ++e)
+      if (dot3(region.axis, q.edge[e]) < -region.sin_half - 1e-4f) return false;
+    return true;
+  };
+  auto cull = [&](const Tile& region, const std::vector<int>& in, std::vector<int>& out) {
+    for (int qi : in)
+      if (mayHit(region, Q[qi])) out.push_back(qi);
+  };
+  std::vector<int> in_image;
+  in_image.reserve(front.size());
+  cull(image_, front, in_image);
+  std::vector<std::vector<int>> in_group(groups_.size());
+  tbb::parallel_for(size_t{0}, groups_.size(), [&](size_t g) { cull(groups_[g], in_image, in_group[g]); });
   tbb::parallel_for(0, ntiles, [&](int ti) {
     const Tile& tile = tiles_[static_cast<size_t>(ti)];
     std::vector<int>& list = cand[static_cast<size_t>(ti)];
-    const float sin_half = std::sin(tile.half);
-    for (int qi : front) {
-      const CamQuad& q = Q[qi];
-      if (!q.contains_camera) {
-        // angle(axis, dir) <= half + ext  <=>  cos(angle) >= cos(half + ext)  (when half + ext < pi)
-        const float cos_sum = tile.cos_half * q.cos_ext - sin_half * q.sin_ext;
-        const bool wide = tile.half + q.ext >= 3.14159f;
-        if (!wide && dot3(tile.axis, q.dir) < cos_sum) continue;
-        // The tile's cone lies entirely outside one of the quad's edge planes (with a margin).
-        bool outside = false;
-        for (int e = 0; e < 4 && !outside; ++e) outside = dot3(tile.axis, q.edge[e]) < -sin_half - 1e-4f;
-        if (outside) continue;
-      }
-      list.push_back(qi);
-    }
+    cull(tile, in_group[static_cast<size_t>(tile.group)], list);
     // Nearest first (ties by index: deterministic).
     std::sort(list.begin(), list.end(), [&](int a, int b) {
       return Q[a].near < Q[b].near || (Q[a].near == Q[b].near && a < b);

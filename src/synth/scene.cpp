@@ -10,11 +10,11 @@
 #include "dsmloop/synth/scene.h"
 #include "dsmloop/util/options.h"
 #include "rng.h"
+#include "scene_parts.h"
 
 namespace dsmloop::synth {
 
-/// Large surfaces are split into pieces of at most this size (tighter culling per image tile).
-constexpr double kPieceM = 1.5;
+using namespace detail;
 
 // ---------------------------------------------------------------------------------------------
 // Scene
@@ -54,9 +54,7 @@ void Scene::addQuadSplit(const Quad& q, double max_piece_m) {
     }
 }
 
-namespace {
-/// Texture mapping for a quad of the given edge lengths: metric scale, random offset and a random
-/// quarter turn / mirror, so that neighbouring surfaces never show the same part of a texture.
+namespace detail {
 void randomMapping(Quad& q, double texel_m, int tex_size, Rng& rng) {
   const double lu = q.edge_u.norm() / texel_m, lv = q.edge_v.norm() / texel_m;
   Eigen::Vector2d a(lu, 0), b(0, lv);
@@ -73,7 +71,7 @@ void randomMapping(Quad& q, double texel_m, int tex_size, Rng& rng) {
   q.dv = b;
   q.uv0 = Eigen::Vector2d(rng.uniform(0, tex_size), rng.uniform(0, tex_size));
 }
-}  // namespace
+}  // namespace detail
 
 namespace {
 /// The 6 faces of the box [lo, hi] (outward normals), bottom last.
@@ -198,14 +196,19 @@ double Scene::distanceToGeometry(const Vec3& x) const {
 void SceneOptions::check() const {
   const auto names = sceneNames();
   requireOption(std::find(names.begin(), names.end(), name) != names.end(), "scene.name",
-                "unknown scene '" + name + "' (known: room, corridor, aliasing)");
+                "unknown scene '" + name + "' (known: room, corridor, aliasing, hall, street)");
   requireOption(texture_size >= 256 && texture_size <= 4096 && (texture_size & (texture_size - 1)) == 0,
                 "scene.texture_size", "must be a power of two in [256, 4096]");
   requireOption(std::isfinite(texel_m) && texel_m >= 1e-4 && texel_m <= 0.1, "scene.texel_m",
                 "must be in [0.0001, 0.1]");
+  requireOption(std::isfinite(margin_m) && margin_m >= 0.5 && margin_m <= 100, "scene.margin_m", "must be in [0.5, 100]");
+  requireOption(std::isfinite(clearance_m) && clearance_m >= 0.05 && clearance_m <= 10 && clearance_m < margin_m,
+                "scene.clearance_m", "must be in [0.05, 10] and below scene.margin_m");
 }
 
-std::vector<std::string> sceneNames() { return {"room", "corridor", "aliasing"}; }
+std::vector<std::string> sceneNames() { return {"room", "corridor", "aliasing", "hall", "street"}; }
+
+bool sceneNeedsPath(const std::string& name) { return name == "hall" || name == "street"; }
 
 std::string sceneDescription(const std::string& name) {
   if (name == "room")
@@ -217,13 +220,18 @@ std::string sceneDescription(const std::string& name) {
   if (name == "aliasing")
     return "aliasing: the ring corridor built from 12 identical 2.4 m segments and 4 identical corners "
            "(only small number plates differ): perceptual aliasing; trajectories corridor_laps, excursion";
+  if (name == "hall")
+    return "hall: a furnished hall sized to a trajectory file's bounding box plus scene.margin_m (EuRoC's "
+           "trajectories at their true size), shelves, crates, pillars, posters; never closer than "
+           "scene.clearance_m to the path";
+  if (name == "street")
+    return "street: a street network built along a driving trajectory file (KITTI poses): facades with "
+           "windows, doors and signs, parked cars, poles, a marked road, open crossings where the path meets itself";
   return name + ": unknown";
 }
 
-namespace {
+namespace detail {
 
-/// Vertical wall from p0 to p1 (x, y) between heights z0 and z1; its normal points to the right
-/// of the direction p0 -> p1.
 Quad wallQuad(const Eigen::Vector2d& p0, const Eigen::Vector2d& p1, double z0, double z1) {
   Quad q;
   q.origin = Vec3(p0.x(), p0.y(), z0);
@@ -232,7 +240,6 @@ Quad wallQuad(const Eigen::Vector2d& p0, const Eigen::Vector2d& p1, double z0, d
   return q;
 }
 
-/// Horizontal rectangle [x0, x1] x [y0, y1] at height z, facing up or down.
 Quad flatQuad(double x0, double x1, double y0, double y1, double z, bool up) {
   Quad q;
   if (up) {
@@ -247,14 +254,12 @@ Quad flatQuad(double x0, double x1, double y0, double y1, double z, bool up) {
   return q;
 }
 
-/// Mapping covering the whole texture once, upright when seen from the front (for posters).
 void posterMapping(Quad& q, int tex_size) {
   q.uv0 = Eigen::Vector2d(0, tex_size);
   q.du = Eigen::Vector2d(tex_size, 0);
   q.dv = Eigen::Vector2d(0, -tex_size);
 }
 
-/// Poster centred at `c` on a wall with normal n (horizontal), 1 cm in front of it.
 Quad posterQuad(const Vec3& c, const Vec3& n, double w, double h, int tex, int tex_size) {
   const Vec3 right = (-n).cross(Vec3::UnitZ()).normalized();
   Quad q;
@@ -273,11 +278,6 @@ Quad rotated(const Quad& q, const Mat3& R) {
   r.edge_v = R * q.edge_v;
   return r;
 }
-
-struct SceneTextures {
-  std::vector<int> walls, clutter, posters, photos;
-  int floor = 0, ceiling = 0, wood = 0, lamp = 0;
-};
 
 /// The photographs used as posters when visp-images-data is installed (fixed list, fixed order).
 std::vector<std::string> photoCandidates(const std::string& dir) {
@@ -343,7 +343,6 @@ SceneTextures makeTextures(Scene& scene, const SceneOptions& o, uint64_t seed, s
   return t;
 }
 
-/// Adds a poster: a photograph when available (60% of the time), else a procedural one.
 void addPoster(Scene& scene, const SceneTextures& tx, const std::vector<double>& aspect, Rng& rng,
                const Vec3& c, const Vec3& n, double height, int tex_size) {
   int tex;
@@ -358,6 +357,10 @@ void addPoster(Scene& scene, const SceneTextures& tx, const std::vector<double>&
   Quad q = posterQuad(c, n, height * ar, height, tex, scene.textures()[static_cast<size_t>(tex)].size());
   scene.addQuad(q);
 }
+
+}  // namespace detail
+
+namespace {
 
 void buildRoom(Scene& scene, const SceneOptions& o, uint64_t seed) {
   std::vector<double> aspect;
@@ -554,13 +557,17 @@ void buildRing(Scene& scene, const SceneOptions& o, uint64_t seed, bool aliasing
 
 }  // namespace
 
-Scene buildScene(const SceneOptions& options, uint64_t seed) {
+Scene buildScene(const SceneOptions& options, uint64_t seed, const std::vector<SE3>& path) {
   options.check();
+  if (sceneNeedsPath(options.name) && path.empty())
+    throw InputError("scene " + options.name + " is built around a camera path: give a trajectory file");
   Scene scene;
   scene.name = options.name;
   if (options.name == "room") buildRoom(scene, options, seed);
   else if (options.name == "corridor") buildRing(scene, options, seed, false);
-  else buildRing(scene, options, seed, true);
+  else if (options.name == "aliasing") buildRing(scene, options, seed, true);
+  else if (options.name == "hall") buildHall(scene, options, seed, path);
+  else buildStreet(scene, options, seed, path);
   scene.finalize();
   return scene;
 }

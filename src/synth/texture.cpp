@@ -313,6 +313,115 @@ cv::Mat makePoster(int n, Rng& rng) {
   return img;
 }
 
+/// A building front: plaster with weak large-scale noise and dirt streaks, a regular grid of
+/// windows (frames, glass with reflections, blinds drawn to different heights, sills) and
+/// optional cornices between the floors. The grid divides the texture, so it tiles.
+cv::Mat makeFacade(int n, Rng& rng) {
+  const double base = rng.uniform(0.42, 0.78);
+  cv::Mat img = base + 0.04 * fractalNoise(n, n / 2, 1.0, rng) + 0.015 * fractalNoise(n, 8, 0.4, rng);
+  // Vertical dirt streaks (stretched noise, blurred).
+  const cv::Mat streak = fractalNoise(n, n / 16, 0.8, rng, 8).t();
+  img += 0.02 * streak;
+  const int cols = rng.chance(0.25) ? 16 : 8, floors = 8;
+  const int px = n / cols, py = n / floors;
+  const double ww = rng.uniform(cols == 16 ? 0.55 : 0.36, cols == 16 ? 0.7 : 0.5);
+  const double wh = rng.uniform(0.42, 0.56);
+  const int w = std::max(3, cvRound(px * ww)), h = std::max(3, cvRound(py * wh));
+  const int fb = std::max(1, px / 28);  // frame
+  const double frame_v = rng.chance(0.6) ? rng.uniform(0.8, 0.95) : rng.uniform(0.12, 0.3);
+  const bool mullion = rng.chance(0.5), cornice = rng.chance(0.6);
+  const double cornice_v = std::clamp(base + (rng.chance(0.5) ? 0.15 : -0.15), 0.1, 0.95);
+  const cv::Mat glass_noise = fractalNoise(n, n / 16, 0.7, rng);
+  const double glass_v = rng.uniform(0.1, 0.28);
+  if (cornice) {
+    const int ch = std::max(2, py / 24);
+    for (int f = 0; f < floors; ++f) {
+      const int y = f * py + py - ch;
+      cv::rectangle(img, cv::Rect(0, y, n, ch), cv::Scalar(cornice_v), cv::FILLED);
+      cv::rectangle(img, cv::Rect(0, y + ch - 1, n, 1), cv::Scalar(cornice_v * 0.6), cv::FILLED);
+    }
+  }
+  for (int f = 0; f < floors; ++f)
+    for (int c = 0; c < cols; ++c) {
+      const int x0 = c * px + (px - w) / 2, y0 = f * py + (py - h) / 2;
+      const cv::Rect win(x0, y0, w, h);
+      cv::rectangle(img, win, cv::Scalar(frame_v), cv::FILLED);
+      const cv::Rect pane(x0 + fb, y0 + fb, w - 2 * fb, h - 2 * fb);
+      cv::Mat g = img(pane);
+      // Glass: dark, with a reflection gradient and noise; each window a little different.
+      const double gv = glass_v + rng.uniform(-0.06, 0.08);
+      for (int y = 0; y < pane.height; ++y) {
+        float* row = g.ptr<float>(y);
+        const float* nz = glass_noise.ptr<float>(pane.y + y);
+        for (int x = 0; x < pane.width; ++x)
+          row[x] = static_cast<float>(gv + 0.08 * (x + y) / (pane.width + pane.height) + 0.05 * nz[pane.x + x]);
+      }
+      // Blinds or curtains drawn from the top to a random height.
+      if (rng.chance(0.55)) {
+        const int bh = std::max(1, cvRound(pane.height * rng.uniform(0.1, 0.9)));
+        const double bv = rng.uniform(0.45, 0.9);
+        cv::rectangle(img, cv::Rect(pane.x, pane.y, pane.width, bh), cv::Scalar(bv), cv::FILLED);
+        for (int y = pane.y + 2; y < pane.y + bh; y += 3)
+          cv::line(img, cv::Point(pane.x, y), cv::Point(pane.x + pane.width - 1, y), cv::Scalar(bv * 0.85), 1);
+      }
+      if (mullion) {
+        const int mx = pane.x + pane.width / 2;
+        cv::rectangle(img, cv::Rect(mx - fb / 2, pane.y, std::max(1, fb), pane.height), cv::Scalar(frame_v), cv::FILLED);
+        const int my = pane.y + pane.height / 3;
+        cv::rectangle(img, cv::Rect(pane.x, my, pane.width, std::max(1, fb)), cv::Scalar(frame_v), cv::FILLED);
+      }
+      // Sill.
+      const int sh = std::max(2, py / 40);
+      cv::rectangle(img, cv::Rect(x0 - fb, y0 + h, w + 2 * fb, sh), cv::Scalar(std::min(0.95, frame_v + 0.05)), cv::FILLED);
+      cv::rectangle(img, cv::Rect(x0 - fb, y0 + h + sh, w + 2 * fb, 1), cv::Scalar(0.15), cv::FILLED);
+    }
+  clamp01(img);
+  return img;
+}
+
+/// Asphalt: fine grain, large-scale variation, repaired patches, cracks, stains and a few
+/// manhole covers.
+cv::Mat makeRoad(int n, Rng& rng) {
+  const double base = rng.uniform(0.26, 0.36);
+  cv::Mat img = base + 0.04 * fractalNoise(n, n / 2, 1.0, rng) + 0.03 * fractalNoise(n, 4, 0.2, rng);
+  const cv::Mat fine = fractalNoise(n, 4, 0.3, rng);
+  for (int i = 0; i < 6; ++i) {  // patches
+    const int w = rng.integer(n / 16, n / 4), h = rng.integer(n / 16, n / 5);
+    const int x = rng.integer(0, n - w), y = rng.integer(0, n - h);
+    const double v = base + rng.uniform(-0.08, 0.06);
+    cv::Mat roi = img(cv::Rect(x, y, w, h));
+    cv::Mat patch = v + 0.05 * fine(cv::Rect(x, y, w, h));
+    patch.copyTo(roi);
+  }
+  cv::Mat stains(n, n, CV_32F, cv::Scalar(0));
+  addShapes(stains, 30, n / 60.0, n / 10.0, -0.07, 0.02, rng);
+  cv::GaussianBlur(stains, stains, cv::Size(0, 0), 4.0, 4.0, cv::BORDER_REFLECT);
+  img += stains;
+  for (int i = 0; i < 25; ++i) {  // cracks: random walks
+    cv::Point2d p(rng.uniform(0, n), rng.uniform(0, n));
+    double a = rng.uniform(0, 2 * M_PI);
+    const int steps = rng.integer(5, 30);
+    const double v = base * rng.uniform(0.3, 0.6);
+    for (int k = 0; k < steps; ++k) {
+      a += rng.uniform(-0.6, 0.6);
+      const cv::Point2d q = p + cv::Point2d(std::cos(a), std::sin(a)) * rng.uniform(3, 12);
+      drawWrapped(img, [&](cv::Mat& m, cv::Point off) {
+        cv::line(m, cv::Point(cvRound(p.x), cvRound(p.y)) + off, cv::Point(cvRound(q.x), cvRound(q.y)) + off, cv::Scalar(v), 1);
+      });
+      p = q;
+    }
+  }
+  for (int i = 0; i < 2; ++i) {  // manhole covers
+    const int r = std::max(4, n / 40);
+    const cv::Point c(rng.integer(r, n - r), rng.integer(r, n - r));
+    cv::circle(img, c, r, cv::Scalar(0.18), cv::FILLED);
+    cv::circle(img, c, r, cv::Scalar(0.4), 1);
+    for (int k = -r + 2; k < r - 1; k += 3) cv::line(img, c + cv::Point(k, -r / 2), c + cv::Point(k, r / 2), cv::Scalar(0.3), 1);
+  }
+  clamp01(img);
+  return img;
+}
+
 }  // namespace
 
 Texture Texture::fromImage(const cv::Mat& image, int size) {
@@ -378,6 +487,8 @@ Texture makeProceduralTexture(TextureStyle style, uint64_t seed, int size) {
     case TextureStyle::Ceiling: img = makeCeiling(size, rng); break;
     case TextureStyle::Wood: img = makeWood(size, rng); break;
     case TextureStyle::Poster: img = makePoster(size, rng); break;
+    case TextureStyle::Facade: img = makeFacade(size, rng); break;
+    case TextureStyle::Road: img = makeRoad(size, rng); break;
   }
   return Texture::fromImage(img, size);
 }

@@ -23,10 +23,17 @@ struct TrajectoryOptions {
   /// Files: translate the positions so their bounding box is centred in the scene's free region,
   /// and shrink them (uniformly, never enlarge) when they do not fit. Rotations are kept.
   bool fit = true;
+  /// Files: which direction of the file's world is up. "z"; "-y" (KITTI: the world is the first
+  /// camera's, y pointing down); "auto": "-y" for KITTI pose files, "z" otherwise. The poses are
+  /// turned into the renderer's z-up world.
+  std::string world_up = "auto";
+  /// Files without timestamps (KITTI poses): pose i is at i / index_rate_hz seconds.
+  double index_rate_hz = 10.0;
 
   template <class V>
   void visit(V& v) {
     v("name", name); v("speed", speed); v("start_s", start_s); v("file_frame", file_frame); v("fit", fit);
+    v("world_up", world_up); v("index_rate_hz", index_rate_hz);
   }
   void check() const;
 };

@@ -72,14 +72,22 @@ class Renderer {
   const Scene& scene() const { return scene_; }
 
  private:
+  /// A pixel region with the cone that holds every ray of its pixels (and their sub-pixel rays).
   struct Tile {
     int x0, y0, x1, y1;
     float axis[3];
-    float cos_half;  // cosine of the half-angle of the cone containing all rays of the tile
+    float cos_half;  // cosine of the half-angle of the cone containing all rays of the region
+    float sin_half;
     float half;      // half-angle
+    int group = -1;  // tiles: index of their group in groups_
   };
+  Tile makeRegion(int x0, int y0, int x1, int y1) const;
   const Scene& scene_;
   const SynthCamera& camera_;
+  // Culling is hierarchical: quads against the whole image's cone, the survivors against groups
+  // of kGroup x kGroup tiles, a group's survivors against each of its 16x16 tiles.
+  Tile image_;
+  std::vector<Tile> groups_;
   std::vector<Tile> tiles_;
   int tiles_x_ = 0, tiles_y_ = 0;
 };

@@ -85,7 +85,9 @@ class Texture {
   std::vector<Level> info_;
 };
 
-enum class TextureStyle { Clutter, Wall, Floor, Ceiling, Wood, Poster };
+/// Facade: a building front (plaster or brick noise, a grid of windows with frames, sills and
+/// varying blinds); Road: asphalt (fine grain, repaired patches, cracks, stains).
+enum class TextureStyle { Clutter, Wall, Floor, Ceiling, Wood, Poster, Facade, Road };
 
 /// Natural-image-like procedural texture: multi-scale (1/f) periodic noise plus shapes with sharp
 /// edges and corners (rectangles, polygons, blobs, strokes), weakly textured areas, style-specific
@@ -145,7 +147,9 @@ class Scene {
   int newSurface() { return next_surface_++; }
 
   /// Bakes the light maps (call after adding everything; the renderer requires it).
-  void finalize(double lightmap_cell_m = 0.1);
+  void finalize(double cell_m);
+  /// Bakes with the scene's `lightmap_cell_m`.
+  void finalize() { finalize(lightmap_cell_m); }
   bool finalized() const { return finalized_; }
 
   const std::vector<Quad>& quads() const { return quads_; }
@@ -193,10 +197,13 @@ class Scene {
   std::string texture_source = "procedural";  ///< "procedural" or "procedural+photos (...)"
   /// Axis-aligned region that camera paths may use (the free space, away from objects).
   Vec3 free_lo = Vec3::Zero(), free_hi = Vec3::Zero();
-  /// "room" or "ring": which built-in trajectories fit.
+  /// "room", "ring" or "path" (built around a trajectory file): which built-in trajectories fit.
   std::string layout;
   /// Ring layouts: half-size of the outer and inner squares and the height.
   double ring_outer = 0, ring_inner = 0, height = 0;
+  /// Light-map cell used by finalize() (10 cm; the street, lit only by far lights over
+  /// km-sized surfaces, uses coarser cells).
+  double lightmap_cell_m = 0.1;
 
  private:
   struct LightMap {
@@ -215,16 +222,22 @@ class Scene {
 
 /// Scene options. The layout of each scene is fixed; `seed` changes its textures and details.
 struct SceneOptions {
-  std::string name = "room";  ///< room | corridor | aliasing
+  std::string name = "room";  ///< room | corridor | aliasing | hall | street
   int texture_size = 1024;    ///< texels per side of the procedural textures (power of two)
   double texel_m = 0.005;     ///< metres per texel on walls and objects
   bool use_photos = true;     ///< use photographs from visp-images-data as posters, when installed
   std::string photo_dir = "/usr/share/visp-images-data/ViSP-images";
+  /// hall: free space kept around the path's bounding box up to the walls, floor and ceiling
+  /// (furniture stands in it, always at least `clearance_m` from the path).
+  double margin_m = 2.5;
+  /// hall, street: the least distance from any camera position of the path to any surface.
+  double clearance_m = 0.5;
 
   template <class V>
   void visit(V& v) {
     v("name", name); v("texture_size", texture_size); v("texel_m", texel_m);
-    v("use_photos", use_photos); v("photo_dir", photo_dir);
+    v("use_photos", use_photos); v("photo_dir", photo_dir); v("margin_m", margin_m);
+    v("clearance_m", clearance_m);
   }
   void check() const;
 };
@@ -233,7 +246,11 @@ struct SceneOptions {
 std::vector<std::string> sceneNames();
 /// One line describing a scene, for `dsmloop synth --list`.
 std::string sceneDescription(const std::string& name);
-/// Builds a scene (finalized). Throws InputError for an unknown name.
-Scene buildScene(const SceneOptions& options, uint64_t seed);
+/// True for the scenes built around a camera path (hall, street): they need a trajectory file.
+bool sceneNeedsPath(const std::string& name);
+/// Builds a scene (finalized). Scenes built around a path (sceneNeedsPath) take the camera poses
+/// (camera-to-world, z-up world) of every frame in `path`. Throws InputError for an unknown name
+/// or a missing path.
+Scene buildScene(const SceneOptions& options, uint64_t seed, const std::vector<SE3>& path = {});
 
 }  // namespace dsmloop::synth
