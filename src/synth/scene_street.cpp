@@ -242,6 +242,25 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
     }
     return z;
   };
+  // Road height at a point: a weighted mean over the samples within 8 m, so that every place has
+  // one road even where the passes' heights disagree (KITTI's ground truth differs by up to
+  // 1.6 m between visits of the same street) and crossing streets meet at one height.
+  auto roadZ = [&](const V2& p) {
+    // Never more than 0.8 m above a nearby pass's own road (the camera keeps its clearance).
+    double sw = 0, sz = 0, cap = std::numeric_limits<double>::infinity();
+    // (the road pieces are level across their 11.5 m: a pass up to 10 m aside caps them too).
+    sample_hash.visit(p - V2(10, 10), p + V2(10, 10), [&](int j) {
+      const double d = (S[static_cast<size_t>(j)].p - p).norm();
+      if (d < 8) {
+        const double w = std::exp(-0.5 * (d / 2.5) * (d / 2.5));
+        sw += w;
+        sz += w * S[static_cast<size_t>(j)].z;
+      }
+      if (d < 10) cap = std::min(cap, S[static_cast<size_t>(j)].z + 0.8 + 0.05 * d);
+      return true;
+    });
+    return sw > 0 ? std::min(sz / sw, cap) : groundAt(p);
+  };
   // Placed objects (buildings, cars, poles, in the plane): no two overlap.
   std::vector<Rect> placed;
   Hash2 placed_hash(16.0);
@@ -274,13 +293,26 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
   const double road_texel = 20.0 / n, walk_texel = 4.0 / n;
   // --- Road, markings, kerbs and sidewalks along the new streets, in 4 m segments.
   const int seg = 4;
-  for (size_t i = 0; i + seg < S.size(); i += seg) {
-    const size_t j = i + seg;
-    if (S[j].piece != S[i].piece) continue;
+  for (size_t i = 0; i + 1 < S.size();) {
+    // [i, j]: up to `seg` steps within a piece; the ends of a piece get a longer road.
+    size_t j = i;
+    while (j < i + seg && j + 1 < S.size() && S[j + 1].piece == S[i].piece) ++j;
+    const bool first = i == 0 || S[i - 1].piece != S[i].piece;
+    const bool last = j + 1 >= S.size() || S[j + 1].piece != S[i].piece;
+    const size_t i_now = i;
+    i = last ? j + 1 : j;
+    if (j == i_now) continue;
+    const size_t i0 = i_now;
     bool fresh = false;
-    for (size_t k = i; k <= j; ++k) fresh = fresh || S[k].fresh;
-    if (!fresh) continue;
-    const Sample &A = S[i], &B = S[j];
+    for (size_t k = i0; k <= j; ++k) fresh = fresh || S[k].fresh;
+    if (!fresh) {
+      // A revisit adds no road, except at the ends of the path when no road lies under them.
+      if (!first && !last) continue;
+      const Sample& E = last ? S[j] : S[i0];
+      const auto below = scene.intersect(at3(E.p, E.z + kCamHeightM), -Vec3::UnitZ());
+      if (below && below->t < kCamHeightM + 1.0) continue;
+    }
+    const Sample &A = S[i0], &B = S[j];
     const V2 chord = B.p - A.p;
     const double len = chord.norm();
     if (len < 1e-6) continue;
@@ -288,13 +320,14 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
     // Overlap at the ends covers the outside of bends.
     const double turn = std::acos(std::clamp(A.d.dot(B.d), -1.0, 1.0));
     const double ext = std::min(4.0, kRoadLeftM * std::tan(0.5 * std::min(turn + 0.1, 1.2)) + 0.3);
-    const Vec3 a3 = at3(A.p, A.z), b3 = at3(B.p, B.z);
+    const double ext0 = first ? 6.0 : ext, ext1 = last ? 6.0 : ext;
+    const Vec3 a3 = at3(A.p, roadZ(A.p)), b3 = at3(B.p, roadZ(B.p));
     const Vec3 along = (b3 - a3) / len;  // unit in the plane, with the slope
     const Vec3 n3(nl.x(), nl.y(), 0);
     {
       Quad q;
-      q.origin = a3 - ext * along - kRoadRightM * n3;
-      q.edge_u = (len + 2 * ext) * along;
+      q.origin = a3 - ext0 * along - kRoadRightM * n3;
+      q.edge_u = (len + ext0 + ext1) * along;
       q.edge_v = (kRoadRightM + kRoadLeftM) * n3;
       q.texture = road_tex;
       worldMapping(q, road_texel);
@@ -509,7 +542,7 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
         const Rect r{0.5 * (p0 + p1) + lane * nl, d, 2.3, 0.95};
         if (!clearOfPath(r, kCarClearM) || !freeOfPlaced(r)) continue;
         place(r);
-        addCar(r.c, side == 0 ? d : V2(-d), groundAt(r.c));
+        addCar(r.c, side == 0 ? d : V2(-d), roadZ(r.c));
       }
       const double pole_lat = side == 0 ? -(kRoadRightM + 0.5) : kRoadLeftM + 0.5;
       for (double sp = S[i].s + rng.uniform(3, 20); sp + 1 <= s_end; sp += rng.uniform(18.0, 32.0)) {
@@ -521,7 +554,7 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
         place(r);
         const bool light = rng.chance(0.6);
         const V2 fwd = side == 0 ? d : V2(-d);  // direction of the traffic on that side
-        addPole(r.c, fwd, -sg * nl, groundAt(r.c), light);
+        addPole(r.c, fwd, -sg * nl, roadZ(r.c), light);
       }
     }
     i = e + 1;
@@ -575,8 +608,11 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
     }
     for (const auto& [i, j] : cells) {
       const double z00 = nodeZ(i, j), z10 = nodeZ(i + 1, j), z01 = nodeZ(i, j + 1);
+      // The plane through three nodes, lowered so that the fourth corner is not above its node
+      // either (a parallelogram cannot follow all four).
+      const double excess = std::max(0.0, z10 + z01 - z00 - nodeZ(i + 1, j + 1));
       Quad g;
-      g.origin = Vec3(i * cell, j * cell, z00);
+      g.origin = Vec3(i * cell, j * cell, z00 - excess);
       g.edge_u = Vec3(cell, 0, z10 - z00);
       g.edge_v = Vec3(0, cell, z01 - z00);
       g.texture = ground_tex;
