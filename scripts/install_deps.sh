@@ -10,6 +10,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   python3-numpy python3-matplotlib
   visp-images-data
+  parallel
 )
 
 missing=()
