@@ -79,6 +79,7 @@ dsmloop_module(mapping  DEPS util geometry io image Ceres::ceres TBB::tbb)
 dsmloop_module(frontend DEPS util geometry io image place mapping)
 dsmloop_module(loop     DEPS util geometry place mapping frontend Ceres::ceres)
 dsmloop_module(system   DEPS util geometry io image frontend mapping place loop eval TBB::tbb)
+dsmloop_module(bench    DEPS util io eval)  # benchmark harness: suites, runs, reports (nothing depends on it but the app)
 
 add_library(dsmloop INTERFACE)
 foreach(m ${DSMLOOP_MODULES})
