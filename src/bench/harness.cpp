@@ -151,7 +151,6 @@ void onStopSignal(int) { g_stop_requested = 1; }
 }  // namespace
 
 int runBench(const BenchRunOptions& o) {
-  if (o.out.empty()) throw InputError("bench run: --out DIR is required");
   if (o.runs < 1) throw InputError(fmt::format("--runs {}: must be >= 1", o.runs));
   if (o.jobs < 1) throw InputError(fmt::format("--jobs {}: must be >= 1", o.jobs));
   if (o.timeout_s < 0) throw InputError("--timeout: must be >= 0");
@@ -161,6 +160,7 @@ int runBench(const BenchRunOptions& o) {
   SuiteVariables vars = defaultSuiteVariables(o.sel.source_dir);
   vars.root_override = o.sel.root;
   const Suite suite = loadSuite(findSuiteFile(o.sel.suite, o.sel.source_dir), vars);
+  if (o.out.empty()) throw InputError("bench run: --out DIR is required");
   BenchPlan plan;
   plan.title = "dsmloop bench: " + suite.name;
   plan.suite_file = suite.file;
@@ -168,7 +168,9 @@ int runBench(const BenchRunOptions& o) {
   checkMembers(plan.cameras, suite.cameras, "--cameras");
   plan.directions = o.directions;
   plan.runs = o.runs;
-  for (const SuiteSequence& q : selectSequences(suite, o.sel.only)) plan.sequences.push_back({q.name, q.path, q.groundtruth});
+  for (const SuiteSequence& q : selectSequences(suite, o.sel.only))
+    plan.sequences.push_back({q.name, fs::absolute(q.path).lexically_normal().string(),
+                              q.groundtruth.empty() ? "" : fs::absolute(q.groundtruth).lexically_normal().string()});
 
   const std::string self = selfExecutable();
   const std::string binary = o.sel.binary.empty() ? self : fs::absolute(o.sel.binary).string();
