@@ -102,7 +102,7 @@ std::string failureReason(const RunOutputs& o) {
   const std::string tail = o.log_tail.empty() ? "" : ": " + o.log_tail;
   if (!s.present) return "not run (no status.json)";
   if (!s.started) return "could not start: " + s.error;
-  if (s.timed_out) return fmt::format("timed out after {:.0f} s", s.timeout_s);
+  if (s.timed_out) return fmt::format("timed out after {:g} s", s.timeout_s);
   if (s.interrupted) return "interrupted" + std::string(s.signal ? " (" + signalName(s.signal) + ")" : "");
   if (s.signal) return "crashed: " + signalName(s.signal) + tail;
   if (s.exit_code != 0) return fmt::format("exit code {}{}", s.exit_code, tail);
