@@ -29,7 +29,10 @@ class GroundTruths {
     if (it == cache_.end()) {
       Entry e;
       try {
-        e.traj = s.groundtruth.empty() ? readDatasetGroundTruth(s.dataset, cameraIndex(camera)) : readTrajectory(s.groundtruth);
+        TrajectoryReadOptions ro;  // as dsmloop eval reads a ground-truth file
+        ro.allow_duplicate_timestamps = true;
+        e.traj = s.groundtruth.empty() ? readDatasetGroundTruth(s.dataset, cameraIndex(camera))
+                                       : readTrajectory(s.groundtruth, TrajectoryFormat::Auto, ro);
       } catch (const std::exception& ex) {
         e.error = ex.what();
       }
