@@ -174,6 +174,7 @@ int runBench(const BenchRunOptions& o) {
 
   const std::string self = selfExecutable();
   const std::string binary = o.sel.binary.empty() ? self : fs::absolute(o.sel.binary).string();
+  if (::access(binary.c_str(), X_OK) != 0) throw InputError(binary, "--binary: not an executable program");
   const bool run_has_loop = helpHasLoopOption(captureOutput({binary, "run", "--help"}));
   addMethods(o, run_has_loop, plan);
   const std::string out = fs::absolute(o.out).lexically_normal().string();

@@ -88,6 +88,7 @@ RunOutputs readRunOutputs(const std::string& run_dir) {
     o.keyframes = j.value("keyframes", -1L);
     o.lost = j.value("lost", -1L);
     o.initialised_at_end = j.value("initialised_at_end", false);
+    o.init_failure = j.value("initialisation_failure", std::string());
     o.fps = j.value("fps", -1.0);
     if (j.contains("loops") && j["loops"].is_object()) o.loops = j["loops"].value("accepted", 0L);
   }
@@ -107,6 +108,8 @@ std::string failureReason(const RunOutputs& o) {
   if (s.signal) return "crashed: " + signalName(s.signal) + tail;
   if (s.exit_code != 0) return fmt::format("exit code {}{}", s.exit_code, tail);
   if (!o.has_run_json) return o.run_json_error.empty() ? "no run.json" : o.run_json_error;
+  if (!o.initialised_at_end && o.tracked == 0)
+    return "never initialised" + (o.init_failure.empty() ? std::string() : " (" + o.init_failure + ")");
   if (!o.initialised_at_end) return "map lost (initialised_at_end false)";
   if (!o.has_trajectory) return "no trajectory (trajectory.txt missing or empty)";
   if (o.frames > 0 && 2 * o.tracked < o.frames) return fmt::format("tracked only {} of {} frames (< 50 %)", o.tracked, o.frames);

@@ -37,6 +37,8 @@ TEST(RunRules, FailureReasons) {
   EXPECT_EQ(failureReason(o), "no run.json");
   o = finished(), o.initialised_at_end = false;
   EXPECT_EQ(failureReason(o), "map lost (initialised_at_end false)");
+  o.tracked = 0, o.init_failure = "not enough parallax";
+  EXPECT_EQ(failureReason(o), "never initialised (not enough parallax)");
   o = finished(), o.has_trajectory = false;
   EXPECT_EQ(failureReason(o), "no trajectory (trajectory.txt missing or empty)");
   o = finished(), o.tracked = 49;

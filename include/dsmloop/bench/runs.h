@@ -38,6 +38,7 @@ struct RunOutputs {
   std::string run_json_error;  ///< run.json present but unreadable
   long frames = -1, tracked = -1, keyframes = -1, lost = -1, loops = 0;
   bool initialised_at_end = false;
+  std::string init_failure;  ///< run.json initialisation_failure ("" when absent)
   double fps = -1;
   bool has_trajectory = false;  ///< trajectory.txt exists and is not empty
   std::string log_tail;         ///< last non-empty line of log.txt
@@ -46,7 +47,8 @@ RunOutputs readRunOutputs(const std::string& run_dir);
 
 /// The failure rules, in this order ("" : the run succeeded):
 ///   no status.json ("not run"), could not start, timed out, ended by a signal, non-zero exit
-///   code, no or unreadable run.json, no map at the end (initialised_at_end false), no or empty
+///   code, no or unreadable run.json, no map at the end (initialised_at_end false: "never
+///   initialised" when no frame was tracked, else "map lost"), no or empty
 ///   trajectory.txt, fewer than half of the frames tracked.
 std::string failureReason(const RunOutputs& o);
 
