@@ -12,7 +12,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/MH_01_easy.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: MH_02_easy
     path: MH_02_easy
     synth:
@@ -20,7 +20,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/MH_02_easy.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: MH_03_medium
     path: MH_03_medium
     synth:
@@ -28,7 +28,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/MH_03_medium.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: MH_04_difficult
     path: MH_04_difficult
     synth:
@@ -36,7 +36,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/MH_04_difficult.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: MH_05_difficult
     path: MH_05_difficult
     synth:
@@ -44,7 +44,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/MH_05_difficult.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: V1_01_easy
     path: V1_01_easy
     synth:
@@ -52,7 +52,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/V1_01_easy.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: V1_02_medium
     path: V1_02_medium
     synth:
@@ -60,7 +60,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/V1_02_medium.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: V1_03_difficult
     path: V1_03_difficult
     synth:
@@ -68,7 +68,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/V1_03_difficult.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: V2_01_easy
     path: V2_01_easy
     synth:
@@ -76,7 +76,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/V2_01_easy.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: V2_02_medium
     path: V2_02_medium
     synth:
@@ -84,7 +84,7 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/V2_02_medium.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
   - name: V2_03_difficult
     path: V2_03_difficult
     synth:
@@ -92,4 +92,4 @@ sequences:
       trajectory: {name: "${shared}/reference/euroc_groundtruth_tum/V2_03_difficult.txt"}
       frames: 0
       stereo: {enabled: true}
-      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5, motion_blur_samples: 3, exposure_time_s: 0.005}
+      realism: {auto_exposure: true, vignetting: 0.35, gamma: 1.8, noise_sigma: 1.5}
