@@ -31,7 +31,7 @@ void RealismOptions::check() const {
 }
 
 namespace {
-constexpr int kTile = 16;
+constexpr int kTile = 8;
 
 /// A quad expressed in the camera frame for one pose (floats for speed).
 struct CamQuad {
@@ -151,7 +151,8 @@ Renderer::Tile Renderer::makeRegion(int x0, int y0, int x1, int y1) const {
 }
 
 namespace {
-constexpr int kGroup = 8;  // tiles per side of a culling group (128 x 128 pixels)
+/// Sizes (pixels) of the culling regions between the whole image and the tiles, coarse to fine.
+constexpr int kLevels[] = {128, 32, 16};
 }  // namespace
 
 Renderer::Renderer(const Scene& scene, const SynthCamera& camera) : scene_(scene), camera_(camera) {
@@ -159,18 +160,26 @@ Renderer::Renderer(const Scene& scene, const SynthCamera& camera) : scene_(scene
   const int w = camera.width(), h = camera.height();
   tiles_x_ = (w + kTile - 1) / kTile;
   tiles_y_ = (h + kTile - 1) / kTile;
-  image_ = makeRegion(0, 0, w, h);
-  const int gx = (tiles_x_ + kGroup - 1) / kGroup, gy = (tiles_y_ + kGroup - 1) / kGroup;
-  for (int j = 0; j < gy; ++j)
-    for (int i = 0; i < gx; ++i)
-      groups_.push_back(makeRegion(i * kGroup * kTile, j * kGroup * kTile, std::min(w, (i + 1) * kGroup * kTile),
-                                   std::min(h, (j + 1) * kGroup * kTile)));
-  for (int ty = 0; ty < tiles_y_; ++ty)
-    for (int tx = 0; tx < tiles_x_; ++tx) {
-      Tile t = makeRegion(tx * kTile, ty * kTile, std::min(w, (tx + 1) * kTile), std::min(h, (ty + 1) * kTile));
-      t.group = (ty / kGroup) * gx + tx / kGroup;
-      tiles_.push_back(t);
-    }
+  // Region (i, j) of size `size` lies inside region (i * size / up, ...) of size `up`.
+  auto grid = [&](int size, int up) {
+    std::vector<Tile> regions;
+    const int nx = (w + size - 1) / size, ny = (h + size - 1) / size, upx = up > 0 ? (w + up - 1) / up : 0;
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        Tile t = makeRegion(i * size, j * size, std::min(w, (i + 1) * size), std::min(h, (j + 1) * size));
+        t.parent = up > 0 ? (j * size / up) * upx + (i * size / up) : -1;
+        regions.push_back(t);
+      }
+    return regions;
+  };
+  const int whole = std::max(w, h);
+  levels_.push_back(grid(whole, 0));  // one region: the whole image
+  int up = whole;
+  for (int size : kLevels) {
+    levels_.push_back(grid(size, up));
+    up = size;
+  }
+  tiles_ = grid(kTile, up);
 }
 
 void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv::Mat* depth,
@@ -183,18 +192,61 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   const Mat3 R = T_cam_world.rotation();
   const auto& quads = scene_.quads();
   std::vector<CamQuad> cq(quads.size());
-  std::vector<int> front;  // quads whose front side faces the camera
-  front.reserve(quads.size());
-  for (size_t i = 0; i < quads.size(); ++i) {
+  // Conservative: a quad that any (sub-)pixel ray of the region can hit passes.
+  auto mayHit = [](const Tile& region, const CamQuad& q) {
+    if (q.contains_camera) return true;
+    // angle(axis, dir) <= half + ext  <=>  cos(angle) >= cos(half + ext)  (when half + ext < pi)
+    const float cos_sum = region.cos_half * q.cos_ext - region.sin_half * q.sin_ext;
+    const bool wide = region.half + q.ext >= 3.14159f;
+    if (!wide && dot3(region.axis, q.dir) < cos_sum) return false;
+    // The region's cone lies entirely outside one of the quad's edge planes (with a margin).
+    for (int e = 0; e < 4; ++e)
+      if (dot3(region.axis, q.edge[e]) < -region.sin_half - 1e-4f) return false;
+    return true;
+  };
+  // Each quad in the camera frame, in two steps: what the image's cone test needs, then (for the
+  // quads facing the camera inside the image's cone) the rest.
+  const Tile& image = levels_.front().front();
+  std::vector<char> in_view(quads.size(), 0);
+  tbb::parallel_for(size_t{0}, quads.size(), [&](size_t i) {
     const Quad& q = quads[i];
     const Vec3 nw = q.edge_u.cross(q.edge_v);
     const double area = nw.norm();
     const Vec3 nnw = nw / area;
     const Vec3 n = R * nnw;
     const Vec3 o = T_cam_world * q.origin;
+    if (!(o.dot(n) < 0)) return;  // the camera is behind it: invisible
+    CamQuad& c = cq[i];
+    const Vec3 eu = R * q.edge_u, ev = R * q.edge_v;
+    const Vec3 centre = o + 0.5 * (eu + ev);
+    const double radius = 0.5 * std::max((q.edge_u + q.edge_v).norm(), (q.edge_u - q.edge_v).norm()) * 1.0001 + 1e-6;
+    const double dist = centre.norm();
+    c.contains_camera = dist <= radius;
+    // Lower bounds of the distance to any point of the quad: its bounding sphere's, and its
+    // plane's (which keeps huge far quads, such as a sky, at the end of the lists).
+    c.near = static_cast<float>(std::max({0.0, dist - radius, std::abs(o.dot(n))}));
+    if (!c.contains_camera) {
+      const Vec3 u = centre / dist;
+      const double ext = std::asin(radius / dist);
+      for (int k = 0; k < 3; ++k) c.dir[k] = static_cast<float>(u[k]);
+      c.cos_ext = static_cast<float>(std::cos(ext));
+      c.sin_ext = static_cast<float>(std::sin(ext));
+      c.ext = static_cast<float>(ext);
+    }
+    {
+      const Vec3 p[4] = {o, o + eu, o + eu + ev, o + ev};
+      for (int e = 0; e < 4; ++e) {
+        Vec3 m = p[e].cross(p[(e + 1) % 4]);
+        const double len = m.norm();
+        m = len > 1e-12 ? Vec3(m / len) : Vec3::Zero();
+        if (m.dot(centre) < 0) m = -m;
+        for (int k = 0; k < 3; ++k) c.edge[e][k] = static_cast<float>(m[k]);
+      }
+    }
+    if (!mayHit(image, c)) return;
+    in_view[i] = 1;
     const Vec3 a = R * (q.edge_v.cross(nnw) / area);
     const Vec3 b = R * (nnw.cross(q.edge_u) / area);
-    CamQuad& c = cq[i];
     for (int k = 0; k < 3; ++k) {
       c.n[k] = static_cast<float>(n[k]);
       c.o[k] = static_cast<float>(o[k]);
@@ -213,63 +265,34 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
     c.lm = scene_.lightMap(static_cast<int>(i));
     c.id = static_cast<int>(i);
     c.texels_per_m = static_cast<float>(std::sqrt(q.du.norm() / q.edge_u.norm() * q.dv.norm() / q.edge_v.norm()));
-    const Vec3 centre = o + 0.5 * R * (q.edge_u + q.edge_v);
-    const double radius = 0.5 * std::max((q.edge_u + q.edge_v).norm(), (q.edge_u - q.edge_v).norm()) * 1.0001 + 1e-6;
-    const double dist = centre.norm();
-    c.contains_camera = dist <= radius;
-    c.near = static_cast<float>(std::max(0.0, dist - radius));
-    if (!c.contains_camera) {
-      const Vec3 u = centre / dist;
-      const double ext = std::asin(radius / dist);
-      for (int k = 0; k < 3; ++k) c.dir[k] = static_cast<float>(u[k]);
-      c.cos_ext = static_cast<float>(std::cos(ext));
-      c.sin_ext = static_cast<float>(std::sin(ext));
-      c.ext = static_cast<float>(ext);
-    }
-    {
-      const Vec3 eu = R * q.edge_u, ev = R * q.edge_v;
-      const Vec3 p[4] = {o, o + eu, o + eu + ev, o + ev};
-      const Vec3 mid = o + 0.5 * (eu + ev);
-      for (int e = 0; e < 4; ++e) {
-        Vec3 m = p[e].cross(p[(e + 1) % 4]);
-        const double len = m.norm();
-        m = len > 1e-12 ? Vec3(m / len) : Vec3::Zero();
-        if (m.dot(mid) < 0) m = -m;
-        for (int k = 0; k < 3; ++k) c.edge[e][k] = static_cast<float>(m[k]);
-      }
-    }
-    if (o.dot(n) < 0) front.push_back(static_cast<int>(i));
-  }
+  });
+  std::vector<int> front;  // quads facing the camera inside the image's cone, in index order
+  front.reserve(quads.size());
+  for (size_t i = 0; i < quads.size(); ++i)
+    if (in_view[i]) front.push_back(static_cast<int>(i));
 
   const int ntiles = static_cast<int>(tiles_.size());
   std::vector<std::vector<int>> cand(static_cast<size_t>(ntiles));
   std::vector<std::vector<float>> cand_near(static_cast<size_t>(ntiles));
   const CamQuad* Q = cq.data();
-  // Conservative: a quad that any (sub-)pixel ray of the region can hit passes.
-  auto mayHit = [](const Tile& region, const CamQuad& q) {
-    if (q.contains_camera) return true;
-    // angle(axis, dir) <= half + ext  <=>  cos(angle) >= cos(half + ext)  (when half + ext < pi)
-    const float cos_sum = region.cos_half * q.cos_ext - region.sin_half * q.sin_ext;
-    const bool wide = region.half + q.ext >= 3.14159f;
-    if (!wide && dot3(region.axis, q.dir) < cos_sum) return false;
-    // The region's cone lies entirely outside one of the quad's edge planes (with a margin).
-    for (int e = 0; e < 4; ++e)
-      if (dot3(region.axis, q.edge[e]) < -region.sin_half - 1e-4f) return false;
-    return true;
-  };
   auto cull = [&](const Tile& region, const std::vector<int>& in, std::vector<int>& out) {
     for (int qi : in)
       if (mayHit(region, Q[qi])) out.push_back(qi);
   };
-  std::vector<int> in_image;
-  in_image.reserve(front.size());
-  cull(image_, front, in_image);
-  std::vector<std::vector<int>> in_group(groups_.size());
-  tbb::parallel_for(size_t{0}, groups_.size(), [&](size_t g) { cull(groups_[g], in_image, in_group[g]); });
+  std::vector<std::vector<int>> upper{front};  // the lists of the level above
+  for (size_t l = 1; l < levels_.size(); ++l) {  // level 0, the whole image, is done
+    const std::vector<Tile>& level = levels_[l];
+    std::vector<std::vector<int>> lists(level.size());
+    tbb::parallel_for(size_t{0}, level.size(), [&](size_t r) {
+      const Tile& region = level[r];
+      cull(region, upper[static_cast<size_t>(std::max(0, region.parent))], lists[r]);
+    });
+    upper = std::move(lists);
+  }
   tbb::parallel_for(0, ntiles, [&](int ti) {
     const Tile& tile = tiles_[static_cast<size_t>(ti)];
     std::vector<int>& list = cand[static_cast<size_t>(ti)];
-    cull(tile, in_group[static_cast<size_t>(tile.group)], list);
+    cull(tile, upper[static_cast<size_t>(tile.parent)], list);
     // Nearest first (ties by index: deterministic).
     std::sort(list.begin(), list.end(), [&](int a, int b) {
       return Q[a].near < Q[b].near || (Q[a].near == Q[b].near && a < b);

@@ -37,7 +37,7 @@ void Scene::addQuadSplit(const Quad& q, double max_piece_m) {
   const int ku = std::max(1, static_cast<int>(std::ceil(q.edge_u.norm() / max_piece_m - 1e-9)));
   const int kv = std::max(1, static_cast<int>(std::ceil(q.edge_v.norm() / max_piece_m - 1e-9)));
   const int object = q.object >= 0 ? q.object : newObject();
-  const int surface = newSurface();
+  const int surface = q.surface >= 0 ? q.surface : newSurface();
   for (int j = 0; j < kv; ++j)
     for (int i = 0; i < ku; ++i) {
       Quad p = q;

@@ -179,6 +179,9 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
   });
   std::vector<int> facade_tex, sign_tex;
   int road_tex = 0, walk_tex = 0, ground_tex = 0;
+  // The road pieces (and the ground cells) are mapped by world position and meet without an edge
+  // worth antialiasing: one surface each, so the renderer does not supersample their seams.
+  const int road_surface = scene.newSurface(), ground_surface = scene.newSurface();
   for (size_t i = 0; i < made.size(); ++i) {
     const int id = scene.addTexture(std::move(made[i]));
     if (i < kFacades) facade_tex.push_back(id);
@@ -330,6 +333,7 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
       q.edge_u = (len + ext0 + ext1) * along;
       q.edge_v = (kRoadRightM + kRoadLeftM) * n3;
       q.texture = road_tex;
+      q.surface = road_surface;
       worldMapping(q, road_texel);
       q.albedo_gain = 1.0f;
       scene.addQuadSplit(q, kFacadePieceM);
@@ -616,6 +620,7 @@ void buildStreet(Scene& scene, const SceneOptions& o, uint64_t seed, const std::
       g.edge_u = Vec3(cell, 0, z10 - z00);
       g.edge_v = Vec3(0, cell, z01 - z00);
       g.texture = ground_tex;
+      g.surface = ground_surface;
       worldMapping(g, 8.0 / n);
       g.albedo_gain = 1.1f;
       g.albedo_offset = 0.1f;

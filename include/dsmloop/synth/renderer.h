@@ -79,15 +79,14 @@ class Renderer {
     float cos_half;  // cosine of the half-angle of the cone containing all rays of the region
     float sin_half;
     float half;      // half-angle
-    int group = -1;  // tiles: index of their group in groups_
+    int parent = -1;  // index of the enclosing region one level up (-1: the whole image)
   };
   Tile makeRegion(int x0, int y0, int x1, int y1) const;
   const Scene& scene_;
   const SynthCamera& camera_;
-  // Culling is hierarchical: quads against the whole image's cone, the survivors against groups
-  // of kGroup x kGroup tiles, a group's survivors against each of its 16x16 tiles.
-  Tile image_;
-  std::vector<Tile> groups_;
+  // Culling is hierarchical: quads against the whole image's cone, the survivors against
+  // 128-pixel regions, theirs against 32-pixel regions, theirs against each 16x16 tile.
+  std::vector<std::vector<Tile>> levels_;  // coarse to fine: the whole image, 128, 32
   std::vector<Tile> tiles_;
   int tiles_x_ = 0, tiles_y_ = 0;
 };

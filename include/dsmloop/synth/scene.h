@@ -134,7 +134,8 @@ class Scene {
   /// Adds a quad (its id is its index). Returns the id.
   int addQuad(Quad q);
   /// Adds a quad split into pieces of at most `max_piece_m` along each edge (continuous texture
-  /// mapping; pieces make the per-tile culling of the renderer effective).
+  /// mapping; pieces make the per-tile culling of the renderer effective). The pieces share the
+  /// quad's `surface` when it is set, else a new one.
   void addQuadSplit(const Quad& q, double max_piece_m);
   /// Box [lo, hi] with outward-facing faces (the bottom face is skipped when `skip_bottom`),
   /// rotated by R about the origin. Texture mapping: `texel_m` metres per texel, random offsets
