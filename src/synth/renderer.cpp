@@ -65,13 +65,21 @@ struct Sample {
   float s, r, denom;
 };
 
+/// What the ray test needs of a candidate quad, packed contiguously per tile in test order.
+struct Candidate {
+  float near;
+  float n[3], on;
+  float o[3], a[3], b[3];
+  int quad;
+};
+
 /// Candidates are sorted by `near` (a lower bound of their distance), so the loop stops as soon
 /// as no remaining candidate can be nearer than the best hit.
-inline Sample castRay(const float* d, const CamQuad* quads, const int* cand, const float* near, int ncand) {
+inline Sample castRay(const float* d, const Candidate* cand, int ncand) {
   Sample best{std::numeric_limits<float>::infinity(), -1, 0, 0, 0};
   for (int k = 0; k < ncand; ++k) {
-    if (near[k] >= best.t) break;
-    const CamQuad& q = quads[cand[k]];
+    const Candidate& q = cand[k];
+    if (q.near >= best.t) break;
     const float denom = dot3(d, q.n);
     if (denom >= 0.f) continue;
     const float t = q.on / denom;
@@ -81,7 +89,7 @@ inline Sample castRay(const float* d, const CamQuad* quads, const int* cand, con
     if (s < 0.f || s > 1.f) continue;
     const float r = dot3(p, q.b);
     if (r < 0.f || r > 1.f) continue;
-    best = Sample{t, cand[k], s, r, denom};
+    best = Sample{t, q.quad, s, r, denom};
   }
   return best;
 }
@@ -273,7 +281,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
 
   const int ntiles = static_cast<int>(tiles_.size());
   std::vector<std::vector<int>> cand(static_cast<size_t>(ntiles));
-  std::vector<std::vector<float>> cand_near(static_cast<size_t>(ntiles));
+  std::vector<std::vector<Candidate>> packed(static_cast<size_t>(ntiles));
   const CamQuad* Q = cq.data();
   auto cull = [&](const Tile& region, const std::vector<int>& in, std::vector<int>& out) {
     for (int qi : in)
@@ -297,16 +305,30 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
     std::sort(list.begin(), list.end(), [&](int a, int b) {
       return Q[a].near < Q[b].near || (Q[a].near == Q[b].near && a < b);
     });
-    std::vector<float>& near = cand_near[static_cast<size_t>(ti)];
-    near.resize(list.size());
-    for (size_t k = 0; k < list.size(); ++k) near[k] = Q[list[k]].near;
+    std::vector<Candidate>& pc = packed[static_cast<size_t>(ti)];
+    pc.resize(list.size());
+    for (size_t k = 0; k < list.size(); ++k) {
+      const CamQuad& q = Q[list[k]];
+      Candidate& c = pc[k];
+      c.near = q.near;
+      c.on = q.on;
+      for (int i = 0; i < 3; ++i) {
+        c.n[i] = q.n[i];
+        c.o[i] = q.o[i];
+        c.a[i] = q.a[i];
+        c.b[i] = q.b[i];
+      }
+      c.quad = list[k];
+    }
+    const Candidate* C = pc.data();
+    const int nc = static_cast<int>(pc.size());
     for (int y = tile.y0; y < tile.y1; ++y) {
       float* irr = irradiance.ptr<float>(y);
       int* id = ids.ptr<int>(y);
       float* tt = tmat.ptr<float>(y);
       for (int x = tile.x0; x < tile.x1; ++x) {
         const float* d = camera_.ray(x, y);
-        const Sample s = castRay(d, Q, list.data(), near.data(), static_cast<int>(list.size()));
+        const Sample s = castRay(d, C, nc);
         irr[x] = shade(Q, s, camera_.pixelAngle(x, y));
         id[x] = s.quad;
         tt[x] = s.quad >= 0 ? s.t * d[2] : 0.f;
@@ -325,8 +347,8 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
     cv::Mat out = irradiance.clone();
     tbb::parallel_for(0, ntiles, [&](int ti) {
       const Tile& tile = tiles_[static_cast<size_t>(ti)];
-      const std::vector<int>& list = cand[static_cast<size_t>(ti)];
-      const std::vector<float>& near = cand_near[static_cast<size_t>(ti)];
+      const Candidate* C = packed[static_cast<size_t>(ti)].data();
+      const int nc = static_cast<int>(packed[static_cast<size_t>(ti)].size());
       for (int y = tile.y0; y < tile.y1; ++y) {
         const int* id = ids.ptr<int>(y);
         const int* up = ids.ptr<int>(std::max(0, y - 1));
@@ -353,7 +375,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
               d[k] = (1 - ay) * ((1 - ax) * r00[k] + ax * r10[k]) + ay * ((1 - ax) * r01[k] + ax * r11[k]);
             const float inv = 1.f / std::sqrt(dot3(d, d));
             for (float& e : d) e *= inv;
-            const Sample s = castRay(d, Q, list.data(), near.data(), static_cast<int>(list.size()));
+            const Sample s = castRay(d, C, nc);
             acc += shade(Q, s, camera_.pixelAngle(x, y));
           }
           o[x] = 0.25f * acc;
