@@ -97,7 +97,7 @@ int runSynth(const SynthCliArgs& a) {
     progress->update(done);
   });
   if (progress) progress->finish();
-  std::printf("wrote %zu frames%s (%dx%d, %.4g Hz) of scene %s, trajectory %s, to %s in %.1f s (%.1f frames/s)\n",
+  std::printf("wrote %zu frames%s (%dx%d, %.4g Hz) of scene %s, trajectory %s, to %s in %.1f s (%.1f images/s)\n",
               r.frames, r.cameras == 2 ? " x 2 cameras" : "", o.camera.width, o.camera.height, o.camera.rate_hz,
               o.scene.name.c_str(), r.trajectory.c_str(), a.out.c_str(), r.wall_s,
               static_cast<double>(r.frames * static_cast<size_t>(r.cameras)) / std::max(1e-9, r.wall_s));
