@@ -8,6 +8,8 @@
 #include <bit>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <type_traits>
 
 #include "dsmloop/util/options.h"
 #include "rng.h"
@@ -199,7 +201,10 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   const SE3 T_cam_world = T_world_cam.inverse();
   const Mat3 R = T_cam_world.rotation();
   const auto& quads = scene_.quads();
-  std::vector<CamQuad> cq(quads.size());
+  // Not value-initialised (no 240 bytes per quad of zeroing a frame): a quad's record is written
+  // before it is read, and only the quads in view are read past the image's cone test.
+  static_assert(std::is_trivially_default_constructible_v<CamQuad>);
+  const std::unique_ptr<CamQuad[]> cq(new CamQuad[quads.size()]);
   // Conservative: a quad that any (sub-)pixel ray of the region can hit passes.
   auto mayHit = [](const Tile& region, const CamQuad& q) {
     if (q.contains_camera) return true;
@@ -282,7 +287,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   const int ntiles = static_cast<int>(tiles_.size());
   std::vector<std::vector<int>> cand(static_cast<size_t>(ntiles));
   std::vector<std::vector<Candidate>> packed(static_cast<size_t>(ntiles));
-  const CamQuad* Q = cq.data();
+  const CamQuad* Q = cq.get();
   auto cull = [&](const Tile& region, const std::vector<int>& in, std::vector<int>& out) {
     for (int qi : in)
       if (mayHit(region, Q[qi])) out.push_back(qi);
