@@ -63,7 +63,7 @@ inline float dot3(const float* a, const float* b) { return a[0] * b[0] + a[1] * 
 
 struct Sample {
   float t;
-  int quad;
+  int quad;  // the hit quad's record (index into this frame's CamQuads), -1: none
   float s, r, denom;
 };
 
@@ -72,7 +72,7 @@ struct Candidate {
   float near;
   float n[3], on;
   float o[3], a[3], b[3];
-  int quad;
+  int quad;  // its record
 };
 
 /// Candidates are sorted by `near` (a lower bound of their distance), so the loop stops as soon
@@ -201,10 +201,6 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   const SE3 T_cam_world = T_world_cam.inverse();
   const Mat3 R = T_cam_world.rotation();
   const auto& quads = scene_.quads();
-  // Not value-initialised (no 240 bytes per quad of zeroing a frame): a quad's record is written
-  // before it is read, and only the quads in view are read past the image's cone test.
-  static_assert(std::is_trivially_default_constructible_v<CamQuad>);
-  const std::unique_ptr<CamQuad[]> cq(new CamQuad[quads.size()]);
   // Conservative: a quad that any (sub-)pixel ray of the region can hit passes.
   auto mayHit = [](const Tile& region, const CamQuad& q) {
     if (q.contains_camera) return true;
@@ -217,19 +213,14 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
       if (dot3(region.axis, q.edge[e]) < -region.sin_half - 1e-4f) return false;
     return true;
   };
-  // Each quad in the camera frame, in two steps: what the image's cone test needs, then (for the
-  // quads facing the camera inside the image's cone) the rest.
+  // Quad i in the camera frame, in two steps: what the image's cone test needs (false: the quad
+  // faces away or lies outside the image's cone), then the rest.
   const Tile& image = levels_.front().front();
-  std::vector<char> in_view(quads.size(), 0);
-  tbb::parallel_for(size_t{0}, quads.size(), [&](size_t i) {
+  auto cullPart = [&](size_t i, CamQuad& c) {
     const Quad& q = quads[i];
-    const Vec3 nw = q.edge_u.cross(q.edge_v);
-    const double area = nw.norm();
-    const Vec3 nnw = nw / area;
-    const Vec3 n = R * nnw;
+    const Vec3 n = R * q.normal();
     const Vec3 o = T_cam_world * q.origin;
-    if (!(o.dot(n) < 0)) return;  // the camera is behind it: invisible
-    CamQuad& c = cq[i];
+    if (!(o.dot(n) < 0)) return false;  // the camera is behind it: invisible
     const Vec3 eu = R * q.edge_u, ev = R * q.edge_v;
     const Vec3 centre = o + 0.5 * (eu + ev);
     const double radius = 0.5 * std::max((q.edge_u + q.edge_v).norm(), (q.edge_u - q.edge_v).norm()) * 1.0001 + 1e-6;
@@ -246,18 +237,23 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
       c.sin_ext = static_cast<float>(std::sin(ext));
       c.ext = static_cast<float>(ext);
     }
-    {
-      const Vec3 p[4] = {o, o + eu, o + eu + ev, o + ev};
-      for (int e = 0; e < 4; ++e) {
-        Vec3 m = p[e].cross(p[(e + 1) % 4]);
-        const double len = m.norm();
-        m = len > 1e-12 ? Vec3(m / len) : Vec3::Zero();
-        if (m.dot(centre) < 0) m = -m;
-        for (int k = 0; k < 3; ++k) c.edge[e][k] = static_cast<float>(m[k]);
-      }
+    const Vec3 p[4] = {o, o + eu, o + eu + ev, o + ev};
+    for (int e = 0; e < 4; ++e) {
+      Vec3 m = p[e].cross(p[(e + 1) % 4]);
+      const double len = m.norm();
+      m = len > 1e-12 ? Vec3(m / len) : Vec3::Zero();
+      if (m.dot(centre) < 0) m = -m;
+      for (int k = 0; k < 3; ++k) c.edge[e][k] = static_cast<float>(m[k]);
     }
-    if (!mayHit(image, c)) return;
-    in_view[i] = 1;
+    return mayHit(image, c);
+  };
+  auto restPart = [&](size_t i, CamQuad& c) {
+    const Quad& q = quads[i];
+    const Vec3 nw = q.edge_u.cross(q.edge_v);
+    const double area = nw.norm();
+    const Vec3 nnw = nw / area;
+    const Vec3 n = R * nnw;
+    const Vec3 o = T_cam_world * q.origin;
     const Vec3 a = R * (q.edge_v.cross(nnw) / area);
     const Vec3 b = R * (nnw.cross(q.edge_u) / area);
     for (int k = 0; k < 3; ++k) {
@@ -278,11 +274,26 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
     c.lm = scene_.lightMap(static_cast<int>(i));
     c.id = static_cast<int>(i);
     c.texels_per_m = static_cast<float>(std::sqrt(q.du.norm() / q.edge_u.norm() * q.dv.norm() / q.edge_v.norm()));
+  };
+  // Only the quads in view get a record (a scene of 67k quads has a few thousand in view): they
+  // are found first, then set up in index order, so record k's index order is the quads' order.
+  std::vector<char> in_view(quads.size(), 0);
+  tbb::parallel_for(size_t{0}, quads.size(), [&](size_t i) {
+    CamQuad c;
+    in_view[i] = cullPart(i, c);
   });
-  std::vector<int> front;  // quads facing the camera inside the image's cone, in index order
-  front.reserve(quads.size());
+  std::vector<int> visible;  // quad ids in view, in index order
   for (size_t i = 0; i < quads.size(); ++i)
-    if (in_view[i]) front.push_back(static_cast<int>(i));
+    if (in_view[i]) visible.push_back(static_cast<int>(i));
+  static_assert(std::is_trivially_default_constructible_v<CamQuad>);
+  const std::unique_ptr<CamQuad[]> cq(new CamQuad[std::max<size_t>(1, visible.size())]);  // not zeroed
+  tbb::parallel_for(size_t{0}, visible.size(), [&](size_t k) {
+    const size_t i = static_cast<size_t>(visible[k]);
+    cullPart(i, cq[k]);
+    restPart(i, cq[k]);
+  });
+  std::vector<int> front(visible.size());  // records of the quads in view
+  for (size_t k = 0; k < front.size(); ++k) front[k] = static_cast<int>(k);
 
   const int ntiles = static_cast<int>(tiles_.size());
   std::vector<std::vector<int>> cand(static_cast<size_t>(ntiles));
@@ -335,7 +346,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
         const float* d = camera_.ray(x, y);
         const Sample s = castRay(d, C, nc);
         irr[x] = shade(Q, s, camera_.pixelAngle(x, y));
-        id[x] = s.quad;
+        id[x] = s.quad >= 0 ? Q[s.quad].id : -1;
         tt[x] = s.quad >= 0 ? s.t * d[2] : 0.f;
       }
     }
