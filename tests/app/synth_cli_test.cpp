@@ -116,3 +116,26 @@ TEST_F(SynthCli, BadInputExitsWithCode2AndOneLine) {
 }
 
 }  // namespace
+
+TEST_F(SynthCli, HallAroundATrajectoryFileWithStereo) {
+  // A 30 s TUM flight written here: the hall is built around it, both cameras are written, and
+  // --frames 0 renders the whole file.
+  {
+    std::ofstream f(dir_ / "flight.txt");
+    for (int i = 0; i <= 30; ++i)
+      f << i << " " << 0.2 * i << " " << 0.1 * i << " 1.2 -0.5 0.5 -0.5 0.5\n";  // looking along +x, level
+  }
+  std::ofstream(dir_ / "short.yaml") << "scene:\n  texture_size: 256\n  texel_m: 0.01\ncamera:\n  rate_hz: 0.5\n";
+  const SynthRun r = runSynth("--config " + (dir_ / "short.yaml").string() + " --scene hall --trajectory " +
+                              (dir_ / "flight.txt").string() + " --frames 0 --stereo --out " + (dir_ / "hall").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("wrote 16 frames x 2 cameras"), std::string::npos) << r.out;  // 30 s at 0.5 Hz
+  for (const char* cam : {"cam0", "cam1"}) {
+    EXPECT_EQ(lines(slurp(dir_ / "hall" / "mav0" / cam / "data.csv")), 17) << cam;  // header + 16
+    EXPECT_TRUE(fs::exists(dir_ / "hall" / "mav0" / cam / "sensor.yaml")) << cam;
+  }
+  // Built around a file only; a built-in trajectory is a clear error.
+  const SynthRun bad = runSynth(fast() + "--scene hall --trajectory circle --out " + (dir_ / "bad").string());
+  EXPECT_EQ(bad.code, 2) << bad.out;
+  EXPECT_NE(bad.out.find("built around a trajectory file"), std::string::npos) << bad.out;
+}
