@@ -11,8 +11,6 @@
 
 namespace dsmloop::synth {
 
-namespace {
-/// EuRoC MAV cam0 in the IMU body frame (T_BS of cam0/sensor.yaml).
 SE3 eurocCam0InBody() {
   Mat4 T;
   T << 0.0148655429818, -0.999880929698, 0.00414029679422, -0.0216401454975, 0.999557249008, 0.0149672133247,
@@ -21,6 +19,7 @@ SE3 eurocCam0InBody() {
   return SE3(T);
 }
 
+namespace {
 class FileTrajectory : public SynthTrajectory {
  public:
   FileTrajectory(std::vector<double> t, std::vector<SE3> poses, std::string desc)

@@ -42,7 +42,7 @@ void StereoOptions::check() const {
 
 namespace {
 /// EuRoC MAV's cam1 (VI-Sensor, MT9M034): intrinsics, distortion and its pose in cam0's frame
-/// (T_BS of cam0 inverted times T_BS of cam1, from the dataset's sensor.yaml files).
+/// (T_BS of cam0 inverted times T_BS of cam1 from its sensor.yaml).
 void eurocCam1(SynthCameraOptions& cam1, SE3& T_cam0_cam1, bool distorted) {
   cam1.fx = 457.587;
   cam1.fy = 456.134;
@@ -50,12 +50,10 @@ void eurocCam1(SynthCameraOptions& cam1, SE3& T_cam0_cam1, bool distorted) {
   cam1.cy = 255.238;
   cam1.distortion = distorted ? std::vector<double>{-0.28368365, 0.07451284, -0.00010473, -3.55590700e-05}
                               : std::vector<double>{};
-  Mat4 B0, B1;
-  B0 << 0.0148655429818, -0.999880929698, 0.00414029679422, -0.0216401454975, 0.999557249008, 0.0149672133247,
-      0.025715529948, -0.064676986768, -0.0257744366974, 0.00375618835797, 0.999660727178, 0.00981073058949, 0, 0, 0, 1;
+  Mat4 B1;
   B1 << 0.0125552670891, -0.999755099723, 0.0182237714554, -0.0198435579556, 0.999598781151, 0.0130119051815,
       0.0251588363115, 0.0453689425024, -0.0253898008918, 0.0179005838253, 0.999517347078, 0.00786212447038, 0, 0, 0, 1;
-  T_cam0_cam1 = SE3(B0).inverse() * SE3(B1);
+  T_cam0_cam1 = eurocCam0InBody().inverse() * SE3(B1);
 }
 }  // namespace
 

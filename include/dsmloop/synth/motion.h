@@ -66,6 +66,9 @@ std::unique_ptr<SynthTrajectory> loadTrajectoryFile(const TrajectoryOptions& opt
 /// Either of the above.
 std::unique_ptr<SynthTrajectory> makeTrajectory(const TrajectoryOptions& options, const Scene& scene);
 
+/// EuRoC MAV's cam0 in its IMU body frame (T_BS of cam0/sensor.yaml).
+SE3 eurocCam0InBody();
+
 /// Body (x forward, y left, z up; yaw, pitch up, roll) to camera (z forward, x right, y down).
 SE3 poseFromYawPitchRoll(const Vec3& position, double yaw, double pitch, double roll);
 
