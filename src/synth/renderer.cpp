@@ -168,8 +168,6 @@ constexpr int kLevels[] = {128, 32, 16};
 Renderer::Renderer(const Scene& scene, const SynthCamera& camera) : scene_(scene), camera_(camera) {
   if (!scene.finalized()) throw InputError("synth renderer: scene is not finalized");
   const int w = camera.width(), h = camera.height();
-  tiles_x_ = (w + kTile - 1) / kTile;
-  tiles_y_ = (h + kTile - 1) / kTile;
   // Region (i, j) of size `size` lies inside region (i * size / up, ...) of size `up`.
   auto grid = [&](int size, int up) {
     std::vector<Tile> regions;

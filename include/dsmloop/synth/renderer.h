@@ -3,7 +3,7 @@
 // ray against the scene's quads (nearest hit wins: exact z-buffering), the texture is sampled
 // trilinearly with the mip level of the ray footprint, pixels on geometric edges are
 // supersampled (4 rays), and an image formation model turns irradiance into 8-bit grey.
-// Work is split into fixed 16x16 tiles, so results do not depend on the number of threads.
+// Work is split into fixed 8x8 tiles, so results do not depend on the number of threads.
 #include <cstdint>
 #include <vector>
 
@@ -85,10 +85,9 @@ class Renderer {
   const Scene& scene_;
   const SynthCamera& camera_;
   // Culling is hierarchical: quads against the whole image's cone, the survivors against
-  // 128-pixel regions, theirs against 32-pixel regions, theirs against each 16x16 tile.
-  std::vector<std::vector<Tile>> levels_;  // coarse to fine: the whole image, 128, 32
+  // 128-pixel regions, theirs against 32- and then 16-pixel regions, theirs against each 8x8 tile.
+  std::vector<std::vector<Tile>> levels_;  // coarse to fine: the whole image, 128, 32, 16
   std::vector<Tile> tiles_;
-  int tiles_x_ = 0, tiles_y_ = 0;
 };
 
 }  // namespace dsmloop::synth
