@@ -111,7 +111,7 @@ if(DSMLOOP_BUILD_TESTS)
       else()
         target_link_libraries(test_${m} PRIVATE dsmloop_${m} GTest::gtest_main GTest::gmock)
       endif()
-      if(m STREQUAL "frontend" OR m STREQUAL "mapping" OR m STREQUAL "image")
+      if(m STREQUAL "frontend" OR m STREQUAL "mapping" OR m STREQUAL "image" OR m STREQUAL "loop")
         target_link_libraries(test_${m} PRIVATE dsmloop_synth)
       endif()
       target_compile_definitions(test_${m} PRIVATE
