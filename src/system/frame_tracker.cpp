@@ -1,0 +1,498 @@
+#include "dsmloop/system/frame_tracker.h"
+
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "dsmloop/io/trajectory.h"
+#include "dsmloop/system/motion_model.h"
+#include "dsmloop/system/window_mapper.h"
+#include "grey8.h"
+
+namespace dsmloop {
+
+FrameTracker::FrameTracker(const PinholeCamera& camera, const SystemOptions& options, KeyframeHandoff& handoff, WindowMapper& mapper,
+                           SystemStats& stats, StageTimings& timings)
+    : cam_(camera), options_(options), handoff_(handoff), mapper_(mapper), stats_(stats), timings_(timings) {
+  tracker_ = std::make_unique<Tracker>(cam_, options_.tracker);
+  initializer_ = std::make_unique<Initializer>(cam_, options_.init);
+}
+
+void FrameTracker::adoptReference() {
+  std::optional<ReferenceUpdate> up = handoff_.takePublished();
+  if (!up) return;
+  Keyframe* old_ref = ref_ptr_;
+  // The motion model is re-expressed relative to the new reference, with the poses as published
+  // (consistent with each other; the live ones may be mid-BA of the next keyframe). A previous
+  // reference that has left the window is fixed, so its live pose is stable.
+  auto published = [&](const Keyframe* k) {
+    for (const auto& [kk, T] : up->poses)
+      if (kk == k) return T;
+    return k->T_world_cam;
+  };
+  const SE3 T_old_new = published(old_ref).inverse() * published(up->kf);
+  T_last_ref_ = T_last_ref_ * T_old_new;
+  T_prev_ref_ = T_prev_ref_ * T_old_new;
+  last_a_ = 0;
+  last_b_ = 0;
+  // The keyframe's own frame now follows the keyframe.
+  FrameRecord& rec = frames_[up->frame_record];
+  rec.ref_kf = up->kf->id;
+  rec.T_ref_cam = SE3();
+  tracker_ = std::move(up->tracker);
+  ref_ptr_ = up->kf;
+  first_rmse_ = 0;
+}
+
+void FrameTracker::skipFrame(size_t index, int64_t t_ns) {
+  ++stats_.frames;
+  ++stats_.skipped;
+  FrameRecord r;
+  r.index = index;
+  r.t_ns = t_ns;
+  frames_.push_back(r);
+}
+
+namespace {
+// Six starting guesses: `guess` turned by `angle` radians about each camera axis, either way
+// (+x, -x, +y, -y, +z, -z).
+std::vector<SE3> rotatedAround(const SE3& guess, double angle) {
+  std::vector<SE3> out;
+  for (int k = 0; k < 6; ++k) {
+    Vec6 d = Vec6::Zero();
+    d[3 + k / 2] = (k % 2 ? -1 : 1) * angle;
+    out.push_back(SE3::exp(d) * guess);
+  }
+  return out;
+}
+}  // namespace
+
+std::optional<KeyframeJob> FrameTracker::addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms) {
+  if (image.empty() || image.channels() != 1 || (image.type() != CV_8U && image.type() != CV_32F))
+    throw std::invalid_argument("FrameTracker::addFrame: need a grey 8-bit or float image");
+  ++stats_.frames;
+  const double exposure = exposure_ms > 0 ? exposure_ms : 1.0;
+  if (state_ == State::Initialising && lost_segment_ >= 0) {
+    if (++frames_since_loss_ > options_.relocalise_frames) {
+      lost_segment_ = -1;
+      reloc_candidate_.reset();
+    } else {
+      Timer t;
+      ImagePyramid pyr(image, options_.tracker.levels);
+      const bool resumed = relocalise(pyr, index);
+      timings_.add("relocalise", t.elapsedMs());
+      if (resumed) {  // this frame is tracked as usual, from the confirmed candidate
+        return track(std::move(pyr), image, index, t_ns, exposure);
+      }
+    }
+  }
+  if (state_ == State::Initialising) {
+    Timer t;
+    initialise(image, index, t_ns, exposure);
+    timings_.add("initialise", t.elapsedMs());
+    return std::nullopt;
+  }
+  Timer t;
+  ImagePyramid pyr(image, options_.tracker.levels);
+  timings_.add("pyramid", t.elapsedMs());
+  return track(std::move(pyr), image, index, t_ns, exposure);
+}
+
+void FrameTracker::initialise(const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
+  FrameRecord rec;
+  rec.index = index;
+  rec.t_ns = t_ns;
+  frames_.push_back(rec);
+  if (!initializer_->started()) {
+    ++stats_.init_attempts;
+    initializer_->reset(grey8(image));
+    pending_.clear();
+    pending_.push_back({index, t_ns, image.clone(), exposure});
+    return;
+  }
+  pending_.push_back({index, t_ns, image.clone(), exposure});
+  const InitResult res = initializer_->addFrame(grey8(image));
+  stats_.init_failure = res.ok ? InitFailure::FirstMapTooSmall : res.failure;
+  if (res.ok && bootstrap(res)) {
+    ++stats_.initialisations;
+    stats_.init_failure = InitFailure::None;
+    spdlog::info("initialised at frame {} ({} frames after the first, {} inliers)", index,
+                 initializer_->framesSinceFirst(), res.inliers);
+    return;
+  }
+  if (initializer_->framesSinceFirst() >= options_.init.max_frames || needsNewFirstFrame(res.failure)) {
+    spdlog::debug("initialisation restarts at frame {}: {}", index, toString(res.failure));
+    ++stats_.init_attempts;
+    initializer_->reset(grey8(image), true);
+    // The frames of the failed attempt wait for a pose: tracked backwards once the map exists.
+    for (Pending& p : pending_) {
+      if (p.index == index) continue;
+      before_init_.push_back(std::move(p));
+      if (static_cast<int>(before_init_.size()) > options_.backfill_frames) before_init_.pop_front();
+    }
+    pending_.clear();
+    pending_.push_back({index, t_ns, image.clone(), exposure});
+  }
+}
+
+FrameRecord* FrameTracker::recordOf(size_t index) {
+  for (auto it = frames_.rbegin(); it != frames_.rend(); ++it)
+    if (it->index == index) return &*it;
+  return nullptr;
+}
+
+bool FrameTracker::bootstrap(const InitResult& init) {
+  const Pending& first = pending_.front();
+  const Pending& cur = pending_.back();
+  const SE3 T_world_first = anchor_T_world_cam_.value_or(SE3());
+  // The first two keyframes are the mapper's work (it is idle: no keyframe job before a map).
+  KeyframeJob job0, job1;
+  job0.pyr = ImagePyramid(first.image, options_.tracker.levels);
+  job0.image = first.image;
+  job0.index = first.index;
+  job0.t_ns = first.t_ns;
+  job0.exposure = first.exposure;
+  job0.T_world_cam = T_world_first;
+  job0.segment = segment_;
+  job1.pyr = ImagePyramid(cur.image, options_.tracker.levels);
+  job1.image = cur.image;
+  job1.index = cur.index;
+  job1.t_ns = cur.t_ns;
+  job1.exposure = cur.exposure;
+  job1.T_world_cam = T_world_first * init.T_cur_first.inverse();
+  job1.segment = segment_;
+  const std::optional<std::pair<Keyframe*, Keyframe*>> kfs = mapper_.initialMap(std::move(job0), std::move(job1), init);
+  if (!kfs) return false;
+  Keyframe& kf0 = *kfs->first;
+  Keyframe& kf1 = *kfs->second;
+  state_ = State::Tracking;
+  lost_segment_ = -1;  // a new segment has its own map now
+  reloc_candidate_.reset();
+  tracker_ = mapper_.makeTracker(kf1);
+  ref_ptr_ = &kf1;
+  first_rmse_ = 0;
+  // Frames between the two keyframes: track them against the new reference, from the newest
+  // back, each starting from the interpolated pose and from its newer neighbour's result.
+  const SE3 T_ref_world = kf1.T_world_cam.inverse();
+  std::optional<SE3> T_ref_next;  // pose (ref <- cam) of the newer neighbour, when tracked
+  for (size_t i = pending_.size(); i-- > 0;) {
+    const Pending& p = pending_[i];
+    FrameRecord* rec = recordOf(p.index);
+    if (!rec) continue;
+    if (i == 0 || i + 1 == pending_.size()) {
+      rec->tracked = true;
+      rec->ref_kf = i == 0 ? kf0.id : kf1.id;
+      rec->T_ref_cam = SE3();
+      if (i + 1 == pending_.size()) T_ref_next = SE3();
+      continue;
+    }
+    const double u = static_cast<double>(i) / static_cast<double>(pending_.size() - 1);
+    const SE3 T_world_guess = SE3::interpolate(kf0.T_world_cam, kf1.T_world_cam, u);
+    const ImagePyramid pyr(p.image, options_.tracker.levels);
+    TrackResult best = tracker_->track(pyr, T_ref_world * T_world_guess, 0.0, 0.0);
+    if (T_ref_next) {
+      const TrackResult chained = tracker_->track(pyr, T_ref_next->inverse(), 0.0, 0.0);
+      if (chained.ok && (!best.ok || chained.rmse < best.rmse)) best = chained;
+    }
+    if (best.ok) {
+      rec->tracked = true;
+      rec->ref_kf = kf1.id;
+      rec->T_ref_cam = best.T_cur_ref.inverse();
+      T_ref_next = rec->T_ref_cam;
+    } else {
+      spdlog::debug("frame {} between the initial keyframes could not be tracked", p.index);
+    }
+  }
+  // Frames of earlier, failed attempts (the camera hardly moved yet): tracked backwards from the
+  // first keyframe, each from its newer neighbour's pose, until one fails.
+  if (!before_init_.empty()) {
+    const std::unique_ptr<Tracker> back = mapper_.makeTracker(kf0);
+    SE3 T_guess;  // T_cam_kf0 of the newer neighbour (kf0 itself first)
+    int n_ok = 0;
+    for (auto it = before_init_.rbegin(); it != before_init_.rend(); ++it) {
+      FrameRecord* rec = recordOf(it->index);
+      if (!rec || rec->tracked) continue;
+      const TrackResult tr = back->track(ImagePyramid(it->image, options_.tracker.levels), T_guess, 0.0, 0.0);
+      if (!tr.ok) break;
+      rec->tracked = true;
+      rec->ref_kf = kf0.id;
+      rec->T_ref_cam = tr.T_cur_ref.inverse();
+      T_guess = tr.T_cur_ref;
+      ++n_ok;
+    }
+    spdlog::info("{} of {} frames before the initialisation tracked backwards", n_ok, before_init_.size());
+    before_init_.clear();
+  }
+  stats_.frames_tracked = static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [](const FrameRecord& f) { return f.tracked; }));
+  // The previous frame, assuming constant motion from the first keyframe to the second.
+  const double n_steps = static_cast<double>(std::max<size_t>(2, pending_.size()) - 1);
+  pending_.clear();
+  T_last_ref_ = SE3();
+  T_prev_ref_ = SE3::exp((kf0.T_world_cam.inverse() * kf1.T_world_cam).log() / n_steps);
+  recent_rmse_ = 0;
+  last_index_ = kf1.frame_index;
+  prev_index_ = kf1.frame_index > 0 ? kf1.frame_index - 1 : kf1.frame_index + 1;  // one frame back, either play direction
+  last_a_ = last_b_ = 0;
+  return true;
+}
+
+const char* toString(TrackHypothesis h) {
+  switch (h) {
+    case TrackHypothesis::ConstantVelocity: return "constant_velocity";
+    case TrackHypothesis::NoMotion: return "no_motion";
+    case TrackHypothesis::HalfMotion: return "half_motion";
+    case TrackHypothesis::DoubleMotion: return "double_motion";
+    case TrackHypothesis::RotatedGuess: return "rotated_guess";
+    case TrackHypothesis::LargerMotion: return "larger_motion";
+    case TrackHypothesis::Relocalised: return "relocalised";
+  }
+  return "unknown";
+}
+
+SE3 FrameTracker::lastMotionOver(double frames) const {
+  // The last motion (cur_from_prev, in ref frame terms) spans the gap between the last two
+  // tracked frames, which frames dropped upstream (--realtime) make longer than one.
+  const double gap_last = std::abs(static_cast<double>(last_index_) - static_cast<double>(prev_index_));
+  return motionOver(T_last_ref_ * T_prev_ref_.inverse(), gap_last, frames);
+}
+
+TrackResult FrameTracker::trackWithHypotheses(const ImagePyramid& pyr, size_t index, TrackHypothesis* winner) {
+  TrackHypothesis won = TrackHypothesis::ConstantVelocity;
+  // Motion hypotheses relative to the reference: constant velocity, none, half, double; the
+  // constant velocity over the frames since the last tracked one (more than one when frames were
+  // dropped).
+  const double gap_now = std::abs(static_cast<double>(index) - static_cast<double>(last_index_));
+  const SE3 vel = gap_now >= 1 ? lastMotionOver(gap_now) : T_last_ref_ * T_prev_ref_.inverse();
+  std::vector<SE3> hyps;
+  hyps.push_back(vel * T_last_ref_);
+  hyps.push_back(T_last_ref_);
+  hyps.push_back(SE3::exp(0.5 * vel.log()) * T_last_ref_);
+  hyps.push_back(SE3::exp(2.0 * vel.log()) * T_last_ref_);
+  TrackResult best;
+  best.rmse = 1e9;
+  for (size_t h = 0; h < hyps.size(); ++h) {
+    const TrackResult r = tracker_->track(pyr, hyps[h], last_a_, last_b_);
+    if (r.ok && r.rmse < best.rmse) {
+      best = r;
+      won = static_cast<TrackHypothesis>(h);
+    }
+    // The first hypothesis is usually right: stop when it is clearly good.
+    if (best.ok && best.rmse < 1.5 * std::max(first_rmse_, 3.0)) break;
+  }
+  if (!best.ok) {
+    // Small rotations around the constant-velocity guess.
+    for (const SE3& start : rotatedAround(hyps[0], 0.02)) {
+      if (best.ok) break;
+      const TrackResult r = tracker_->track(pyr, start, last_a_, last_b_);
+      if (r.ok && r.rmse < best.rmse) {
+        best = r;
+        won = TrackHypothesis::RotatedGuess;
+      }
+    }
+  }
+  // No fit, or one far worse than the recent frames' (a wrong minimum more often than a hard
+  // frame: a jerk, or frames lost upstream): try larger motions; if nothing fits plausibly, the
+  // frame is lost (reported, then relocalised or re-initialised) rather than tracked wrong.
+  const double plausible = options_.tracker_max_rmse_growth * std::max(recent_rmse_, 3.0);
+  if (options_.tracker_max_rmse_growth > 0 && recent_rmse_ > 0 && (!best.ok || best.rmse > plausible)) {
+    for (double m : {3.0, 4.0, 6.0}) {
+      const TrackResult r = tracker_->track(pyr, SE3::exp(m * vel.log()) * T_last_ref_, last_a_, last_b_);
+      if (r.ok && r.rmse < best.rmse) {
+        best = r;
+        won = TrackHypothesis::LargerMotion;
+      }
+    }
+    if (best.ok && best.rmse > plausible) {
+      spdlog::debug("frame {}: best fit rmse {:.2f} is implausible (recent {:.2f}): lost", index, best.rmse, recent_rmse_);
+      best.ok = false;
+    }
+  }
+  // A fit that explains few of the reference points still in view (a wrong minimum, more often
+  // than a hard frame: seen on subsampled real sequences, where the image moves far between
+  // frames) is tried again from more starts: rotations of 1.1 and 2.9 degrees about each axis
+  // around the constant-velocity guess, and 1.5 and 3 times the last motion. The fit that
+  // explains the most of the visible points is kept.
+  if (options_.tracker_min_explained > 0 && best.ok && recent_rmse_ > 0 && explainedShare(best) < options_.tracker_min_explained) {
+    std::vector<SE3> starts = rotatedAround(hyps[0], 0.02);
+    for (const SE3& start : rotatedAround(hyps[0], 0.05)) starts.push_back(start);
+    const size_t n_rotated = starts.size();
+    for (double m : {1.5, 3.0}) starts.push_back(SE3::exp(m * vel.log()) * T_last_ref_);
+    const double before = explainedShare(best);
+    const int w = keepMostExplaining(*tracker_, pyr, starts, last_a_, last_b_, 0.02, best);
+    if (w >= 0) won = static_cast<size_t>(w) < n_rotated ? TrackHypothesis::RotatedGuess : TrackHypothesis::LargerMotion;
+    spdlog::debug("frame {}: the fit explained {:.2f} of the visible points, {:.2f} after more starts", index, before,
+                  explainedShare(best));
+  }
+  if (winner) *winner = won;
+  return best;
+}
+
+bool FrameTracker::relocalise(const ImagePyramid& pyr, size_t index) {
+  if (!tracker_ || !ref_ptr_ || ref_ptr_->segment != lost_segment_) return false;
+  // A frame after a loss is aligned to the lost reference from where the camera was last and
+  // from the last motion continued over the frames missed (and half of it). A fit is only a
+  // candidate: the next frame, tracked from it, must fit too and have moved plausibly (a
+  // resumed map that is wrong would be a silently wrong trajectory; a new segment is only a gap).
+  // The tracker's own inlier share counts the reference points that left the view (after a gap
+  // many have), so the fit is judged here: residual, a fifth of the points within the cutoff,
+  // a believable brightness change.
+  const double max_rmse = 2.5 * std::max(first_rmse_, 3.0);
+  auto fits = [&](const TrackResult& r) {
+    return r.T_cur_ref.isFinite() && r.points >= 100 && r.rmse <= max_rmse && r.inlier_ratio >= 0.2 &&
+           std::abs(r.a) < options_.tracker.max_affine_a;
+  };
+  const SE3 vel = lastMotionOver(1.0);  // the last motion per frame
+  auto trackFrom = [&](const SE3& start, double a, double b) {
+    TrackResult r = tracker_->track(pyr, start, a, b);
+    if (r.rmse < 1e8) r = tracker_->track(pyr, r.T_cur_ref, r.a, r.b);  // a far start converges in two rounds
+    return r;
+  };
+  if (reloc_candidate_) {
+    const RelocCandidate c = *reloc_candidate_;
+    reloc_candidate_.reset();
+    if (c.index + 1 == index) {
+      const TrackResult r = trackFrom(c.fit.T_cur_ref, c.fit.a, c.fit.b);
+      const SE3 step = r.T_cur_ref * c.fit.T_cur_ref.inverse();
+      const double max_step_m = 3.0 * vel.translation().norm() + 1e-3 * (1.0 + c.fit.T_cur_ref.translation().norm());
+      const double max_step_rad = 3.0 * so3Log(vel.quat()).norm() + 2.0 * M_PI / 180.0;
+      spdlog::debug("relocalise frame {} (confirming {}): fits {} rmse {:.2f} (max {:.2f}) step {:.4f} (max {:.4f}), {:.2f} deg (max {:.2f})",
+                    index, c.index, fits(r), r.rmse, max_rmse, step.translation().norm(), max_step_m,
+                    so3Log(step.quat()).norm() * 180 / M_PI, max_step_rad * 180 / M_PI);
+      if (fits(r) && step.translation().norm() <= max_step_m && so3Log(step.quat()).norm() <= max_step_rad) {
+        spdlog::info("relocalised at frame {} against keyframe {} ({} frames after the loss): the map goes on", c.index,
+                     ref_ptr_->id, frames_since_loss_ - 1);
+        ++stats_.relocalisations;
+        stats_.init_failure = InitFailure::None;
+        segment_ = lost_segment_;
+        lost_segment_ = -1;
+        anchor_T_world_cam_.reset();
+        state_ = State::Tracking;
+        pending_.clear();
+        before_init_.clear();
+        // The candidate frame gets its pose; the motion model goes on from the two frames.
+        if (FrameRecord* rec = recordOf(c.index); rec && !rec->tracked) {
+          rec->setFit(ref_ptr_->id, c.fit, TrackHypothesis::Relocalised);
+          ++stats_.frames_tracked;
+        }
+        T_prev_ref_ = c.fit.T_cur_ref;
+        T_last_ref_ = c.fit.T_cur_ref;
+        prev_index_ = c.index;
+        last_index_ = c.index;
+        last_a_ = c.fit.a;
+        last_b_ = c.fit.b;
+        resume_result_ = r;
+        return true;
+      }
+    }
+  }
+  // Frames since the last tracked one (by index: frames dropped upstream count too).
+  const double k = std::max(1.0, std::abs(static_cast<double>(index) - static_cast<double>(last_index_)));
+  TrackResult best;
+  best.rmse = 1e9;
+  for (const SE3& h : {T_last_ref_, SE3::exp(k * vel.log()) * T_last_ref_, SE3::exp(0.5 * k * vel.log()) * T_last_ref_}) {
+    const TrackResult r = trackFrom(h, last_a_, last_b_);
+    spdlog::debug("relocalise frame {}: fits {} rmse {:.2f} (max {:.2f}) inliers {:.2f}", index, fits(r), r.rmse, max_rmse, r.inlier_ratio);
+    if (fits(r) && r.rmse < best.rmse) best = r;
+  }
+  if (best.rmse < 1e8) reloc_candidate_ = RelocCandidate{index, best};
+  return false;
+}
+
+std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
+  adoptReference();
+  Timer timer;
+  FrameRecord rec;
+  rec.index = index;
+  rec.t_ns = t_ns;
+  // Right after a relocalisation the frame's pose is the confirmed fit, and it becomes a
+  // keyframe: the old reference's points are leaving the view.
+  const bool resumed = resume_result_.has_value();
+  TrackHypothesis hypothesis = TrackHypothesis::Relocalised;
+  TrackResult best = resumed ? *resume_result_ : trackWithHypotheses(pyr, index, &hypothesis);
+  if (resumed) best.ok = true;
+  resume_result_.reset();
+  if (!best.ok) {
+    // The mapper may be finishing a newer keyframe: wait for it and try against that one.
+    if (handoff_.busyOrPublished()) {
+      handoff_.waitIdle();
+      adoptReference();
+      best = trackWithHypotheses(pyr, index, &hypothesis);
+    }
+  }
+  Keyframe& ref = *ref_ptr_;
+  timings_.add("track", timer.elapsedMs());
+  if (!best.ok) {
+    ++stats_.lost;
+    spdlog::warn("tracking lost at frame {}: re-initialising", index);
+    handoff_.waitIdle();
+    // A keyframe mapped meanwhile is dropped with the segment's tracking reference.
+    handoff_.dropPublished();
+    frames_.push_back(rec);
+    // Start a new segment anchored at the last good pose (unless a later frame fits the old map
+    // again: relocalise()).
+    anchor_T_world_cam_ = ref.T_world_cam * T_last_ref_.inverse();
+    lost_segment_ = options_.relocalise_frames > 0 && tracker_ ? segment_ : -1;
+    frames_since_loss_ = 0;
+    ++segment_;
+    mapper_.fixAllKeyframes();  // the mapper is idle
+    state_ = State::Initialising;
+    ++stats_.init_attempts;
+    stats_.init_failure = InitFailure::TrackingLost;
+    initializer_->reset(grey8(image));
+    before_init_.clear();
+    pending_.clear();
+    pending_.push_back({index, t_ns, image.clone(), exposure});
+    return std::nullopt;
+  }
+  if (first_rmse_ == 0) first_rmse_ = best.rmse;
+  rec.setFit(ref_ptr_->id, best, hypothesis);
+  frames_.push_back(rec);
+  ++stats_.frames_tracked;
+  T_prev_ref_ = T_last_ref_;
+  T_last_ref_ = best.T_cur_ref;
+  prev_index_ = last_index_;
+  last_index_ = index;
+  recent_rmse_ = recent_rmse_ > 0 ? 0.8 * recent_rmse_ + 0.2 * best.rmse : best.rmse;
+  last_a_ = best.a;
+  last_b_ = best.b;
+
+  // Keyframe decision.
+  const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
+  const KeyframeOptions& ko = options_.keyframe;
+  const KeyframeDecision kd = decideKeyframe(best, ko, cam_.width + cam_.height, first_rmse_, dt);
+  if (!resumed && !kd.wanted) {
+    deferred_ = 0;
+    return std::nullopt;
+  }
+  spdlog::debug("keyframe wanted at frame {}: flow_t {:.1f} flow_rt {:.1f} a {:.3f} rmse {:.2f} (first {:.2f}) inliers {:.2f} of "
+                "visible {:.2f} dt {:.2f}{}", index, best.flow_t, best.flow_rt, best.a, best.rmse, first_rmse_, best.inlier_ratio,
+                best.visible_ratio, dt, kd.urgent ? " (urgent)" : "");
+  // If the mapper is still on the last keyframe: usually tracking goes on against the current
+  // reference and asks again next frame; it waits when the keyframe is urgent (the view moved
+  // far, the reference's points are leaving it, or the reference no longer explains the points
+  // still in view: two frames against a stale reference there let the tracking drift to another
+  // motion, as on the desk sequence when the mapper ran slower), or when it has been put off for
+  // max_deferred_frames already (a mapper that is always a little behind would otherwise space
+  // the keyframes out without bound).
+  if (!handoff_.readyForJob(!kd.urgent && deferred_ < ko.max_deferred_frames, timings_)) {
+    ++deferred_;
+    return std::nullopt;
+  }
+  deferred_ = 0;
+  frames_.back().keyframe = true;
+  KeyframeJob job;
+  job.light.a = ref.light.a + best.a - std::log(exposure / ref.exposure);
+  job.light.b = best.b + std::exp(best.a) * ref.light.b;
+  job.T_world_cam = ref.T_world_cam * best.T_cur_ref.inverse();
+  job.pyr = std::move(pyr);
+  job.image = image;
+  job.index = index;
+  job.t_ns = t_ns;
+  job.exposure = exposure;
+  job.frame_record = frames_.size() - 1;
+  job.segment = segment_;
+  return job;
+}
+
+}  // namespace dsmloop
