@@ -1,9 +1,10 @@
 // Sim(3) pose-graph speed and robustness on synthetic graphs.
 //
 //   pgo_bench [--sizes 200,1000,5000] [--repeats 3] [--loops-per-100 2] [--false-loops 5] [--seed 1]
+//             [--mu-factor 1.4] [--gnc-step-iterations 5]
 //
 // Each graph: n keyframes on a spiral of laps of 100 keyframes (radius 10 m, rising 1 m per lap);
-// odometry edges (k, k+1) with a yaw and scale drift of 0.3 sigma per step plus noise; three
+// odometry edges (k, k+1) with a yaw and scale drift (0.6 rad and x1.8 over the whole graph) plus noise; three
 // covisibility edges per vertex (k+2, k+3, k+4) from the drifted poses; true loop edges between
 // the same place on consecutive laps (--loops-per-100 per lap, ground truth relative poses);
 // --false-loops wrong loop edges between random far vertices ("same place"). Vertex 0 is fixed.
@@ -26,10 +27,12 @@ namespace {
 struct Args {
   std::vector<int> sizes = {200, 1000, 5000};
   int repeats = 3, loops_per_100 = 2, false_loops = 5, seed = 1;
+  PoseGraphOptions options;  ///< --mu-factor, --gnc-step-iterations for experiments
 };
 
 constexpr const char* kUsage =
-    "usage: pgo_bench [--sizes 200,1000,5000] [--repeats N] [--loops-per-100 N] [--false-loops N] [--seed N]";
+    "usage: pgo_bench [--sizes 200,1000,5000] [--repeats N] [--loops-per-100 N] [--false-loops N] [--seed N]\n"
+    "                 [--mu-factor F] [--gnc-step-iterations N]";
 
 Vec7 noise(std::mt19937& rng, double t, double r, double s) {
   std::normal_distribution<double> n(0.0, 1.0);
@@ -59,8 +62,10 @@ Graph makeGraph(int n, const Args& a) {
                       Vec3(10.0 * std::cos(a_k), 10.0 * std::sin(a_k), k / 100.0), 1.0);
   }
   Vec7 bias = Vec7::Zero();
-  bias[5] = 0.3 * sr;
-  bias[6] = 0.3 * ss;
+  // The same total drift at every size (0.6 rad of yaw, x1.8 in scale over the graph), as when the
+  // earlier loops have been closed already and the newest correction is about one loop's worth.
+  bias[5] = 0.6 / n;
+  bias[6] = 0.6 / n;
   g.drifted.push_back(g.gt[0]);
   for (int k = 0; k + 1 < n; ++k) {
     const Sim3 rel = g.gt[k].inverse() * g.gt[k + 1] * Sim3::exp(bias + noise(rng, 0.3 * st, 0.3 * sr, 0.3 * ss));
@@ -112,6 +117,8 @@ int main(int argc, char** argv) {
     else if (r.is("--loops-per-100")) a.loops_per_100 = r.intValue(0);
     else if (r.is("--false-loops")) a.false_loops = r.intValue(0);
     else if (r.is("--seed")) a.seed = r.intValue(0);
+    else if (r.is("--mu-factor")) a.options.gnc_mu_factor = r.doubleValue();
+    else if (r.is("--gnc-step-iterations")) a.options.gnc_solver_iterations = r.intValue(1);
     else r.usage();
   }
   std::printf("%6s %6s %5s %5s | %9s %9s | %4s %4s | %9s %9s | %8s %8s | %s\n", "kf", "edges", "loops", "false",
@@ -121,7 +128,7 @@ int main(int argc, char** argv) {
     std::vector<double> times;
     PoseGraphResult res;
     for (int rep = 0; rep < a.repeats; ++rep) {
-      res = optimisePoseGraph(g.drifted, g.edges, {0});
+      res = optimisePoseGraph(g.drifted, g.edges, {0}, a.options);
       times.push_back(res.time_ms);
     }
     std::sort(times.begin(), times.end());

@@ -194,14 +194,12 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
 
   ceres::Problem::Options problem_options;
   problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  problem_options.enable_fast_removal = true;  // rejected loop edges are removed before the final solve
   ceres::Problem problem(problem_options);
   PoseGraphManifold manifold;
-  std::vector<ceres::ResidualBlockId> blocks(n_edges);
   for (int k = 0; k < n_edges; ++k) {
     const PoseGraphEdge& e = edges[k];
     auto* cost = new Sim3EdgeCost(e.S_i_j, sqrt_info[k], e.kind == PoseGraphEdgeKind::Loop ? &weight[k] : nullptr);
-    blocks[k] = problem.AddResidualBlock(cost, nullptr, &params[8 * static_cast<size_t>(e.i)],
+    problem.AddResidualBlock(cost, nullptr, &params[8 * static_cast<size_t>(e.i)],
                                          &params[8 * static_cast<size_t>(e.j)]);
   }
   for (int v = 0; v < n_vertices; ++v) {
@@ -328,20 +326,26 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
   // ---- Decide each loop edge, final solve with the accepted ones at full weight.
   result.loop_inlier.assign(n_edges, true);
   result.loop_weight = weight;
-  for (int pass = 0; pass < 2 && solver_ok; ++pass) {
-    bool removed = false;
+  // Pass 0: the GNC decision (weight >= 0.5), solved at full weight. Pass 1: the chi2 gate on the
+  // accepted loops, and re-admission of rejected loops whose chi2 at this solution is below
+  // tls_chi2 (inliers by the TLS cost's own definition: GNC only approximates its minimum, and with
+  // known-inlier odometry it can drop a true loop early; see the recovery note above); re-solved
+  // when the set changed. Rejected loops stay in the problem at weight 0.
+  for (int k : loops) {
+    result.loop_inlier[k] = weight[k] >= 0.5;
+    weight[k] = result.loop_inlier[k] ? 1.0 : 0.0;
+  }
+  if (solver_ok) solve(options.final_solver_iterations);
+  if (solver_ok && options.readmit_loops) {
+    bool changed = false;
     for (int k : loops) {
-      if (!result.loop_inlier[k]) continue;
-      const bool keep = weight[k] >= 0.5 && (pass == 0 || chi2Of(k, params) <= options.loop_chi2_max);
-      if (!keep) {
-        result.loop_inlier[k] = false;
-        problem.RemoveResidualBlock(blocks[k]);
-        removed = true;
-      }
-      weight[k] = keep ? 1.0 : 0.0;
+      const double c = chi2Of(k, params);
+      const bool in = result.loop_inlier[k] ? c <= options.loop_chi2_max : c <= options.tls_chi2;
+      changed = changed || in != result.loop_inlier[k];
+      result.loop_inlier[k] = in;
+      weight[k] = in ? 1.0 : 0.0;
     }
-    if (pass == 0 || removed) solve(options.final_solver_iterations);
-    if (pass == 1) break;
+    if (changed) solve(options.final_solver_iterations);
   }
   // After the passes, an accepted loop may still fail the chi2 gate (a third solve is not worth it):
   // reject it without moving the poses again; the rollback rule then judges the result.

@@ -55,6 +55,9 @@ struct PoseGraphOptions {
   /// rollback rule is kept. GNC-TLS with known-inlier odometry gives up a true loop whose drift is
   /// large when false loops contort the first solution (see pose_graph.cpp); 3 bounds the cost.
   int recovery_attempts = 3;
+  /// After GNC, re-admit rejected loop edges whose chi2 at the solution with the accepted ones is
+  /// below tls_chi2 (inliers by the TLS definition itself), one extra solve when any is.
+  bool readmit_loops = true;
 
   // ---- Inner Levenberg-Marquardt solves (Ceres, sparse normal Cholesky).
   /// The first solve, with every loop weight at 1, from the input poses (big corrections).
@@ -92,7 +95,7 @@ struct PoseGraphOptions {
   template <class V>
   void visit(V& v) {
     v("tls_chi2", tls_chi2); v("gnc_mu_factor", gnc_mu_factor); v("gnc_max_iterations", gnc_max_iterations);
-    v("recovery_attempts", recovery_attempts);
+    v("recovery_attempts", recovery_attempts); v("readmit_loops", readmit_loops);
     v("initial_solver_iterations", initial_solver_iterations);
     v("gnc_solver_iterations", gnc_solver_iterations);
     v("final_solver_iterations", final_solver_iterations);
