@@ -10,7 +10,7 @@
 
 namespace {
 struct RunArgs {
-  std::string dataset, out = "out", config, format, calib, corners, vocab;
+  std::string dataset, out = "out", config, format, calib, corners, vocab, loop;
   int camera = 0, start = 0, end = -1, max_frames = -1, seed = -1;
   bool reverse = false, realtime = false, print_config = false, no_progress = false;
 };
@@ -29,6 +29,7 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
   cmd->add_option("--calib", args->calib, "Calibration YAML for image folders and videos");
   cmd->add_option("--config", args->config, "YAML configuration file (see --print-config)");
   cmd->add_option("--seed", args->seed, "Random seed");
+  cmd->add_option("--loop", args->loop, "Loop closure: on|off (default on; needs the vocabulary)")->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--corners", args->corners, "FAST corners in the point selection: on|off")->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--vocab", args->vocab, "Bag-of-words vocabulary (default: the shipped data/vocab/default.dsmvoc; 'none': off)");
   cmd->add_flag("--realtime", args->realtime, "Feed frames at the sequence's rate, dropping frames that arrive while busy");
@@ -46,6 +47,7 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     if (args->max_frames != -1) cfg.dataset.max_frames = args->max_frames;
     if (args->seed >= 0) cfg.system.seed = args->seed;
     if (!args->corners.empty()) cfg.system.corners = args->corners == "on";
+    if (!args->loop.empty()) cfg.system.loop.enabled = args->loop == "on";
     if (!args->vocab.empty()) cfg.system.vocabulary = args->vocab;
     cfg.realtime = cfg.realtime || args->realtime;
     cfg.check();

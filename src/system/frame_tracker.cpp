@@ -328,6 +328,29 @@ TrackResult FrameTracker::trackWithHypotheses(const ImagePyramid& pyr, size_t in
   return best;
 }
 
+void FrameTracker::applyCorrection(const MapCorrection& correction, const std::vector<double>& scale_by_keyframe) {
+  auto factor = [&](int id) {
+    return id >= 0 && static_cast<size_t>(id) < scale_by_keyframe.size() ? scale_by_keyframe[static_cast<size_t>(id)] : 1.0;
+  };
+  for (FrameRecord& r : frames_)
+    if (r.ref_kf >= 0) r.T_ref_cam.translation() *= factor(r.ref_kf);
+  if (ref_ptr_) {
+    const double f = factor(ref_ptr_->id);
+    T_last_ref_.translation() *= f;
+    T_prev_ref_.translation() *= f;
+    if (reloc_candidate_) reloc_candidate_->fit.T_cur_ref.translation() *= f;
+    if (resume_result_) resume_result_->T_cur_ref.translation() *= f;
+    if (anchor_T_world_cam_) {
+      // The last good pose (where a new segment starts) moves with the keyframe it came from.
+      const Keyframe& ref = *ref_ptr_;
+      anchor_T_world_cam_ = (correction.forKeyframe(ref.id, ref.segment) * Sim3(*anchor_T_world_cam_)).se3();
+    }
+    if (tracker_) tracker_ = mapper_.makeTracker(*ref_ptr_);
+  }
+  segment_ = correction.mergedSegment(segment_);
+  if (lost_segment_ >= 0) lost_segment_ = correction.mergedSegment(lost_segment_);
+}
+
 bool FrameTracker::relocalise(const ImagePyramid& pyr, size_t index) {
   if (!tracker_ || !ref_ptr_ || ref_ptr_->segment != lost_segment_) return false;
   // A frame after a loss is aligned to the lost reference from where the camera was last and

@@ -1,5 +1,7 @@
 #include "dsmloop/system/runner.h"
 
+#include "dsmloop/loop/loop_io.h"
+
 #include <spdlog/spdlog.h>
 
 #include <chrono>
@@ -156,6 +158,8 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   const PinholeCamera used = system.camera();
   writePly(out_dir + "/map.ply", system.map(), used);
   writeTrackingCsv(out_dir + "/tracking.csv", system.frames());
+  const LoopCloser* loops = system.loopCloser();
+  if (loops) writeLoopsCsv(out_dir + "/loops.csv", loops->records());
 
   sum.frames = ds->size();
   sum.frames_tracked = traj.size();
@@ -216,6 +220,12 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["place"] = {{"vocabulary", vocab_path.empty() ? std::string("none") : vocab_path},
                 {"queries", system.stats().place_queries},
                 {"keyframes_with_candidates", with_candidates}};
+  {
+    LoopStats ls;
+    if (loops) ls = loops->stats();
+    j["loops"] = loopStatsJson(ls, loops != nullptr);
+    if (config.system.loop.enabled && !loops) j["loops"]["disabled_reason"] = "no vocabulary";
+  }
   j["corners"] = {{"enabled", config.system.corners}, {"detected", corners}, {"points_from_corners", corner_points},
                   {"share_of_points", sum.points ? static_cast<double>(corner_points) / static_cast<double>(sum.points) : 0.0}};
   if (auto gt = ds->groundTruth(); gt && traj.size() >= 3) {

@@ -9,7 +9,39 @@ System::System(const PinholeCamera& camera, const SystemOptions& options) : opti
   cv::setRNGSeed(options_.seed);
   mapper_ = std::make_unique<WindowMapper>(camera, options_, handoff_, stats_, timings_);
   tracker_ = std::make_unique<FrameTracker>(camera, options_, handoff_, *mapper_, stats_, timings_);
+  mapper_->setKeyframeFinalHook([this](Keyframe& kf) {
+    if (loop_) loop_->addKeyframe(kf, mapper_->camera());
+    if (user_final_hook_) user_final_hook_(kf);
+  });
   if (options_.mapping_thread) mapping_thread_ = std::thread([this] { mappingLoop(); });
+}
+
+void System::setVocabulary(const Vocabulary* vocabulary) {
+  mapper_->setVocabulary(vocabulary);
+  loop_.reset();
+  if (vocabulary && options_.loop.enabled)
+    loop_ = std::make_unique<LoopCloser>(options_.loop, *vocabulary, mapper_->database(), options_.mapping_thread,
+                                         static_cast<uint64_t>(options_.seed));
+  mapper_->setReuseGate(loop_ ? options_.loop.min_keyframe_gap : 0);
+}
+
+void System::applyLoopCorrection() {
+  if (!loop_) return;
+  const std::optional<MapCorrection> corr = loop_->pendingCorrection();
+  if (!corr) return;
+  Timer t;
+  handoff_.waitIdle();
+  tracker_->adoptReference();
+  Map& map = handoff_.map();
+  std::vector<double> scale(map.size(), 1.0);
+  {
+    std::lock_guard<std::mutex> lock(map.mutex());
+    for (size_t i = 0; i < map.size(); ++i) scale[i] = applyCorrection(*corr, map.keyframe(i));
+  }
+  tracker_->applyCorrection(*corr, scale);
+  if (map.size() > 0) mapper_->reusableUpTo(map.back().id);
+  loop_->correctionApplied(corr->generation);
+  timings_.add("loop_correction", t.elapsedMs());
 }
 
 System::~System() {
@@ -31,6 +63,7 @@ void System::addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double e
     explicit InAddFrame(bool& f) : flag(f) { flag = true; }
     ~InAddFrame() { flag = false; }
   };
+  applyLoopCorrection();
   {
     const InAddFrame in(in_add_frame_);
     std::optional<KeyframeJob> job = tracker_->addFrame(index, t_ns, image, exposure_ms);
@@ -51,6 +84,14 @@ void System::skipFrame(size_t index, int64_t t_ns) { tracker_->skipFrame(index, 
 void System::finish() {
   handoff_.waitIdle();
   tracker_->adoptReference();
+  if (!loop_) return;
+  // Every queued keyframe verified and every correction applied, then the last optimisation.
+  for (;;) {
+    applyLoopCorrection();
+    loop_->waitIdle();
+    if (!loop_->pendingCorrection()) break;
+  }
+  if (loop_->finalOptimisation()) applyLoopCorrection();
 }
 
 void System::runWhenMapperIdle(std::function<void()> fn) {

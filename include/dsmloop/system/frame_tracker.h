@@ -78,6 +78,11 @@ class FrameTracker {
 
   bool initialised() const { return state_ == State::Tracking; }
   const std::vector<FrameRecord>& frames() const { return frames_; }
+  /// After a loop correction was applied to the map's keyframes (mapper idle): the frames follow
+  /// their reference keyframes (relative translations times the keyframe's scale factor, by
+  /// keyframe id), the motion model and a pending relocalisation too, the tracker is rebuilt on
+  /// the corrected map, the segment ids follow the merges.
+  void applyCorrection(const MapCorrection& correction, const std::vector<double>& scale_by_keyframe);
 
  private:
   enum class State { Initialising, Tracking };

@@ -14,6 +14,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "dsmloop/loop/loop_closer.h"
 #include "dsmloop/mapping/map.h"
 #include "dsmloop/place/database.h"
 #include "dsmloop/place/vocabulary.h"
@@ -38,7 +39,9 @@ class System {
   void skipFrame(size_t index, int64_t t_ns);
   /// Enables place recognition: every keyframe's corner descriptors become a BoW vector in the
   /// keyframe database, queried before it is added. The vocabulary must outlive the System.
-  void setVocabulary(const Vocabulary* vocabulary) { mapper_->setVocabulary(vocabulary); }
+  /// With options.loop.enabled it also starts the loop closer (its own thread; inline in the
+  /// deterministic mode).
+  void setVocabulary(const Vocabulary* vocabulary);
   const KeyframeDatabase& database() const { return mapper_->database(); }
   /// Waits for the mapping thread to finish its work; call before reading the results.
   void finish();
@@ -54,7 +57,7 @@ class System {
   /// not block on the mapper. Keyframes still in the window at finish() are not reported. Unset
   /// by default; set it before the first frame.
   using KeyframeFinalHook = WindowMapper::KeyframeFinalHook;
-  void setKeyframeFinalHook(KeyframeFinalHook hook) { mapper_->setKeyframeFinalHook(std::move(hook)); }
+  void setKeyframeFinalHook(KeyframeFinalHook hook) { user_final_hook_ = std::move(hook); }
   /// Runs `fn` once with the map quiescent: between two keyframe jobs, in the mapping thread
   /// (queued; the functions queued run in order before the next job, and finish() waits for
   /// them). In deterministic mode: at once in the caller's thread, or, when called during
@@ -73,11 +76,16 @@ class System {
   /// (ba.focal_prior > 0; else the given one). Mapping-side state: read it after finish(). (A
   /// segment started after a tracking loss is initialised with the given camera, then refined.)
   PinholeCamera camera() const { return mapper_->camera(); }
+  /// The loop closer (nullptr when loops are off or there is no vocabulary): records and stats.
+  const LoopCloser* loopCloser() const { return loop_.get(); }
 
  private:
   void mappingLoop();
   /// Deterministic mode: runs the functions queued by runWhenMapperIdle during addFrame.
   void runQueuedInline();
+  /// Applies the loop closer's pending correction, if any: waits for the mapper to be idle,
+  /// corrects every keyframe (pose, depths), then the tracker's frames and reference.
+  void applyLoopCorrection();
 
   SystemOptions options_;
   // Reports, written by both parts (the tracker all counters but the place ones, the mapper
@@ -87,6 +95,8 @@ class System {
   KeyframeHandoff handoff_;
   std::unique_ptr<WindowMapper> mapper_;
   std::unique_ptr<FrameTracker> tracker_;
+  std::unique_ptr<LoopCloser> loop_;  ///< after mapper_: destroyed (thread joined) before it
+  KeyframeFinalHook user_final_hook_;
   bool in_add_frame_ = false;  ///< deterministic mode: inside addFrame (runWhenMapperIdle queues)
   std::thread mapping_thread_;
 };

@@ -10,6 +10,7 @@
 #include "dsmloop/frontend/tracker.h"
 #include "dsmloop/mapping/photometric_ba.h"
 #include "dsmloop/place/corners.h"
+#include "dsmloop/loop/loop_closer.h"
 #include "dsmloop/place/database.h"
 #include "dsmloop/system/keyframe_rule.h"
 #include "dsmloop/util/options.h"
@@ -50,6 +51,7 @@ struct SystemOptions {
   CornerOptions corner;             ///< (corner.cell_px is set to the selection grid)
   std::string vocabulary;           ///< BoW vocabulary file; "" = the shipped default, "none" = no place recognition
   PlaceQueryOptions place;          ///< keyframe database queries
+  LoopClosingOptions loop;          ///< loop closing (needs the vocabulary); loop.enabled: --loop on|off
   int seed = 42;
 
   template <class V>
@@ -58,10 +60,10 @@ struct SystemOptions {
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
     v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("tracker_min_explained", tracker_min_explained); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
-    v("vocabulary", vocabulary); v("place", place); v("seed", seed);
+    v("vocabulary", vocabulary); v("place", place); v("loop", loop); v("seed", seed);
   }
   void check() const {
-    tracker.check(); selector.check(); corner.check(); place.check(); ba.check(); init.check(); keyframe.check(); epipolar.check();
+    tracker.check(); selector.check(); corner.check(); place.check(); loop.check(); ba.check(); init.check(); keyframe.check(); epipolar.check();
     requireOption(window_size >= 2 && window_size <= 30, "window_size", "must be in [2, 30]");
     requireOption(fixed_keyframes >= 1 && fixed_keyframes < window_size, "fixed_keyframes", "must be in [1, window_size)");
     requireOption(window_min_visible >= 0 && window_min_visible < 1, "window_min_visible", "must be in [0, 1)");

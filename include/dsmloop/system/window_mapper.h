@@ -9,6 +9,7 @@
 // Threads: mapKeyframe() runs in the mapping thread (the caller's in deterministic mode). The
 // functions marked "mapper idle" are called from the caller's thread while no job is in flight
 // (initialisation, a tracking loss); the hand-off's protocol guarantees that.
+#include <algorithm>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -64,6 +65,13 @@ class WindowMapper {
   const KeyframeDatabase& database() const { return database_; }
   void setBundleAdjustmentHook(BundleAdjustmentHook hook) { ba_hook_ = std::move(hook); }
   void setKeyframeFinalHook(KeyframeFinalHook hook) { final_hook_ = std::move(hook); }
+  /// With loop closing on: the covisible part of the window takes only keyframes at most
+  /// `recent` keyframes older than the newest, or ones a loop correction has made consistent
+  /// with the current map (id <= the horizon set by reusableUpTo). A drifted map is not reused
+  /// before a loop has corrected it. recent = 0: no gate (DSM's reuse of the whole map).
+  void setReuseGate(int recent) { reuse_recent_ = recent; }
+  /// After a loop correction (mapper idle): keyframes up to this id may be reused.
+  void reusableUpTo(int id) { reuse_horizon_ = std::max(reuse_horizon_, id); }
 
  private:
   Keyframe& createKeyframe(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure,
@@ -103,6 +111,7 @@ class WindowMapper {
   /// Segment of the keyframe being mapped (from its job; the tracking side owns the counter).
   int segment_ = 0;
   std::vector<Keyframe*> window_;  ///< active window of the current segment, by id
+  int reuse_recent_ = 0, reuse_horizon_ = -1;  ///< see setReuseGate
   std::vector<bool> left_window_;  ///< by keyframe id: found outside the window (final hook called)
   KeyframeDatabase database_;
 };

@@ -1,0 +1,85 @@
+#include "dsmloop/loop/loop_io.h"
+
+#include <algorithm>
+#include <fstream>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "dsmloop/util/error.h"
+
+namespace dsmloop {
+
+namespace {
+constexpr const char* kHeader =
+    "query_kf,match_kf,query_t_ns,match_t_ns,bow_score,orb_matches,pnp_inliers_query,pnp_inliers_match,"
+    "projection_matches,sim3_inliers,mean_residual_px,scale,accepted,reason";
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+double maxOf(const std::vector<double>& v) { return v.empty() ? 0 : *std::max_element(v.begin(), v.end()); }
+}  // namespace
+
+void writeLoopsCsv(const std::string& path, const std::vector<LoopRecord>& records) {
+  std::ofstream out(path);
+  if (!out) throw InputError(path, "cannot write");
+  out << kHeader << "\n";
+  for (const LoopRecord& r : records) {
+    const Sim3VerifyResult& v = r.verification;
+    out << fmt::format("{},{},{},{},{:.5f},{},{},{},{},{},{:.4f},{:.6f},{},{}\n", r.query_kf, r.match_kf, r.query_t_ns,
+                       r.match_t_ns, r.bow_score, v.orb_matches, v.pnp_inliers_query, v.pnp_inliers_match,
+                       v.projection_matches, v.sim3_inliers, v.mean_residual_px, v.scale, r.accepted ? 1 : 0,
+                       r.reason.empty() ? "-" : r.reason);
+  }
+  if (!out) throw InputError(path, "write failed");
+}
+
+std::vector<std::pair<int64_t, int64_t>> readAcceptedLoops(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "cannot open");
+  std::string line;
+  if (!std::getline(in, line) || line.rfind("query_kf,match_kf,query_t_ns,match_t_ns", 0) != 0)
+    throw InputError(path, "not a loops.csv (first line must be its header)");
+  std::vector<std::pair<int64_t, int64_t>> out;
+  int n = 1;
+  while (std::getline(in, line)) {
+    ++n;
+    if (line.empty()) continue;
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) f.push_back(cell);
+    if (f.size() != 14) throw InputError(path, fmt::format("line {}: expected 14 fields, found {}", n, f.size()));
+    try {
+      if (f[12] == "1") out.push_back({std::stoll(f[2]), std::stoll(f[3])});
+    } catch (const std::exception&) {
+      throw InputError(path, fmt::format("line {}: bad timestamp", n));
+    }
+  }
+  return out;
+}
+
+nlohmann::json loopStatsJson(const LoopStats& s, bool enabled) {
+  nlohmann::json rej = nlohmann::json::object();
+  for (const auto& [why, n] : s.rejected) rej[why] = n;
+  return {{"enabled", enabled},
+          {"queries", s.queries},
+          {"candidates", s.candidates},
+          {"verified", s.verified},
+          {"accepted", s.accepted},
+          {"rejected", rej},
+          {"pgo_runs", s.pgo_runs},
+          {"pgo_ms_total", s.pgo_ms_total},
+          {"pgo_ms_max", s.pgo_ms_max},
+          {"verify_ms_median", median(s.verify_ms)},
+          {"verify_ms_max", maxOf(s.verify_ms)},
+          {"correction_latency_ms_median", median(s.latency_ms)},
+          {"correction_latency_ms_max", maxOf(s.latency_ms)}};
+}
+
+}  // namespace dsmloop
