@@ -284,6 +284,11 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
         }
         ++result.gnc_iterations;
         if (binary && !changed && it > 0) break;  // the current solution is the one for these weights
+        if (options.gnc_normalise_weights) {  // see PoseGraphOptions::gnc_normalise_weights
+          double wmax = 0;
+          for (int k : loops) wmax = std::max(wmax, weight[k]);
+          if (wmax > 0) for (int k : loops) weight[k] /= wmax;
+        }
         solve(options.gnc_solver_iterations);
         loopResiduals();
         mu *= options.gnc_mu_factor;

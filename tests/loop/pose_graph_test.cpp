@@ -113,16 +113,24 @@ TEST(PoseGraph, FalseLoopsAreRejected) {
     edges.push_back({i, j, wrong, g.info, PoseGraphEdgeKind::Loop});
     ++added;
   }
-  const PoseGraphResult r = optimisePoseGraph(g.drifted, edges, {0});
-  EXPECT_FALSE(r.rolled_back) << r.reason;
-  EXPECT_TRUE(r.loop_inlier[true_index]);
-  for (size_t k = true_index + 1; k < edges.size(); ++k) EXPECT_FALSE(r.loop_inlier[k]) << "false loop " << k;
-  EXPECT_EQ(r.accepted_loops, 1);
-  EXPECT_EQ(r.rejected_loops, 5);
-  const double a_clean = ape(clean.S_world_cam, g.gt), a = ape(r.S_world_cam, g.gt);
-  EXPECT_LT(a, a_clean * 1.05 + 1e-3) << "with false loops " << a << " true loop alone " << a_clean;
-  std::printf("APE true loop alone %.4f m, with 5 false loops %.4f m, GNC iterations %d, LM iterations %d, %.1f ms\n",
-              a_clean, a, r.gnc_iterations, r.solver_iterations, r.time_ms);
+  // The defaults, and each of the two safeguards alone: normalised GNC weights without the
+  // recovery step, plain GNC (which drops all six here) with the recovery step.
+  PoseGraphOptions gnc_only, recovery_only;
+  gnc_only.recovery_attempts = 0;
+  recovery_only.gnc_normalise_weights = false;
+  for (const PoseGraphOptions& o : {PoseGraphOptions{}, gnc_only, recovery_only}) {
+    const PoseGraphResult r = optimisePoseGraph(g.drifted, edges, {0}, o);
+    EXPECT_FALSE(r.rolled_back) << r.reason;
+    EXPECT_TRUE(r.loop_inlier[true_index]);
+    for (size_t k = true_index + 1; k < edges.size(); ++k) EXPECT_FALSE(r.loop_inlier[k]) << "false loop " << k;
+    EXPECT_EQ(r.accepted_loops, 1);
+    EXPECT_EQ(r.rejected_loops, 5);
+    const double a_clean = ape(clean.S_world_cam, g.gt), a = ape(r.S_world_cam, g.gt);
+    EXPECT_LT(a, a_clean * 1.05 + 1e-3) << "with false loops " << a << " true loop alone " << a_clean;
+    std::printf("APE true loop alone %.4f m, with 5 false loops %.4f m, GNC iterations %d, LM iterations %d, "
+                "recovery solves %d, %.1f ms\n",
+                a_clean, a, r.gnc_iterations, r.solver_iterations, r.recovery_solves, r.time_ms);
+  }
 }
 
 TEST(PoseGraph, SingleInconsistentLoopIsRejectedOrRolledBack) {

@@ -50,6 +50,15 @@ struct PoseGraphOptions {
   /// when every loop weight is 0 or 1 and unchanged, which takes about 15-20 iterations with the
   /// factor above (mu grows from about 1e-3 to about 1).
   int gnc_max_iterations = 40;
+  /// Divide the loop weights by their maximum before each GNC solve (a deviation from Yang et al.).
+  /// The odometry and covisibility edges are known inliers at weight 1, and the TLS weights early
+  /// in GNC are about barc / r * sqrt(mu), far below 1 for every loop when false loops contort the
+  /// first solution; the odometry then overrules every loop, true ones included, and their
+  /// residuals grow back to the full drift. Normalised, the most consistent loop keeps full
+  /// strength and the others are scaled relative to it. Once the weights are binary it changes
+  /// nothing, so GNC still ends at a TLS solution. Measured (pgo_bench, 1000 keyframes, 18 true and
+  /// 5 false loops): 18 true kept instead of 9, APE 0.97 m instead of 3.71 m.
+  bool gnc_normalise_weights = true;
   /// When GNC keeps no loop edge, up to this many of them are tried alone (one solve each, the
   /// smallest chi2 in the all-loops solution first) and the first that passes loop_chi2_max and the
   /// rollback rule is kept. GNC-TLS with known-inlier odometry gives up a true loop whose drift is
@@ -95,6 +104,7 @@ struct PoseGraphOptions {
   template <class V>
   void visit(V& v) {
     v("tls_chi2", tls_chi2); v("gnc_mu_factor", gnc_mu_factor); v("gnc_max_iterations", gnc_max_iterations);
+    v("gnc_normalise_weights", gnc_normalise_weights);
     v("recovery_attempts", recovery_attempts); v("readmit_loops", readmit_loops);
     v("initial_solver_iterations", initial_solver_iterations);
     v("gnc_solver_iterations", gnc_solver_iterations);
