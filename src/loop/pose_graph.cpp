@@ -6,7 +6,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <memory>
 #include <stdexcept>
 
 #include "dsmloop/geometry/manifolds.h"
@@ -199,8 +198,7 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
   for (int k = 0; k < n_edges; ++k) {
     const PoseGraphEdge& e = edges[k];
     auto* cost = new Sim3EdgeCost(e.S_i_j, sqrt_info[k], e.kind == PoseGraphEdgeKind::Loop ? &weight[k] : nullptr);
-    problem.AddResidualBlock(cost, nullptr, &params[8 * static_cast<size_t>(e.i)],
-                                         &params[8 * static_cast<size_t>(e.j)]);
+    problem.AddResidualBlock(cost, nullptr, &params[8 * static_cast<size_t>(e.i)], &params[8 * static_cast<size_t>(e.j)]);
   }
   for (int v = 0; v < n_vertices; ++v) {
     double* x = &params[8 * static_cast<size_t>(v)];
