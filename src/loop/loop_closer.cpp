@@ -45,6 +45,7 @@ constexpr int kFeatureVectorDepth = 1;
 }  // namespace
 
 void LoopClosingOptions::check() const {
+  requireOption(reuse_recent >= -1, "loop.reuse_recent", "must be >= -1 (-1: no gate)");
   requireOption(candidates >= 1, "loop.candidates", "must be >= 1");
   requireOption(min_score_ratio >= 0, "loop.min_score_ratio", "must be >= 0");
   requireOption(min_score >= 0 && min_score <= 1, "loop.min_score", "must be in [0, 1]");
@@ -373,6 +374,16 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
     e.kind = PoseGraphEdgeKind::Loop;
     e.record = static_cast<int>(records_.size()) - 1;
     edges_.push_back(e);
+    // A loop the map already agrees with (an earlier correction closed it, or there is no drift)
+    // joins the graph without an optimisation of its own.
+    const Vec7 r = poseGraphResidual(m.S_world_cam, q.S_world_cam, e.S_i_j);
+    const double chi2 = r.dot(e.information * r);
+    if (chi2 < options_.graph.tls_chi2) {
+      records_.back().accepted = true;
+      ++stats_.accepted;
+      ++stats_.consistent_loops;
+      break;
+    }
     if (optimiseAndPost(e.record, s->retired_ns)) break;  // one loop per query
   }
 }

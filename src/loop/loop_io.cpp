@@ -72,6 +72,7 @@ nlohmann::json loopStatsJson(const LoopStats& s, bool enabled) {
           {"candidates", s.candidates},
           {"verified", s.verified},
           {"accepted", s.accepted},
+          {"accepted_consistent", s.consistent_loops},
           {"rejected", rej},
           {"pgo_runs", s.pgo_runs},
           {"pgo_ms_total", s.pgo_ms_total},

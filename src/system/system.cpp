@@ -22,7 +22,7 @@ void System::setVocabulary(const Vocabulary* vocabulary) {
   if (vocabulary && options_.loop.enabled)
     loop_ = std::make_unique<LoopCloser>(options_.loop, *vocabulary, mapper_->database(), options_.mapping_thread,
                                          static_cast<uint64_t>(options_.seed));
-  mapper_->setReuseGate(loop_ ? options_.loop.min_keyframe_gap : 0);
+  mapper_->setReuseGate(loop_ ? options_.loop.reuse_recent : -1);
 }
 
 void System::applyLoopCorrection() {

@@ -75,7 +75,7 @@ std::vector<Keyframe*> WindowMapper::covisible(const Keyframe& newest, const std
   for (size_t i = 0; i < map_.size(); ++i) {
     Keyframe& k = map_.keyframe(i);
     if (k.segment != segment_ || k.points.empty()) continue;
-    if (reuse_recent_ > 0 && newest.id - k.id > reuse_recent_ && k.id > reuse_horizon_) continue;  // not yet corrected by a loop
+    if (reuse_recent_ >= 0 && newest.id - k.id > reuse_recent_ && k.id > reuse_horizon_) continue;  // not yet corrected by a loop
     if (std::find(temporal.begin(), temporal.end(), &k) != temporal.end()) continue;
     if (k.T_world_cam.rotation().col(2).dot(dir_new) < 0.5) continue;  // more than 60 degrees apart
     const double ratio = visibleShare(k, T_new_world, 4, 8).value_or(0.0);

@@ -64,6 +64,11 @@ struct LoopClosingOptions {
   /// from ~30-100 corners, looser.
   double odometry_translation_sigma = 0.03, odometry_rotation_sigma_deg = 0.5, odometry_scale_sigma = 0.03;
   double loop_translation_sigma = 0.02, loop_rotation_sigma_deg = 0.5, loop_scale_sigma = 0.02;
+  /// While loops are on, the mapper's covisible keyframes (DSM's LMCW) are taken only among the
+  /// newest `reuse_recent` keyframes (0: none) or among those a loop correction has made consistent with
+  /// the current map: a drifted part of the map is reused only after a loop has corrected it.
+  /// -1: no gate (DSM's reuse of the whole map).
+  int reuse_recent = 0;
   bool final_optimisation = true; ///< a last pose-graph optimisation over all loops at the end of the run
   Sim3VerifyOptions verify;
   PoseGraphOptions graph;
@@ -76,7 +81,7 @@ struct LoopClosingOptions {
     v("odometry_translation_sigma", odometry_translation_sigma); v("odometry_rotation_sigma_deg", odometry_rotation_sigma_deg);
     v("odometry_scale_sigma", odometry_scale_sigma); v("loop_translation_sigma", loop_translation_sigma);
     v("loop_rotation_sigma_deg", loop_rotation_sigma_deg); v("loop_scale_sigma", loop_scale_sigma);
-    v("final_optimisation", final_optimisation); v("verify", verify); v("graph", graph);
+    v("reuse_recent", reuse_recent); v("final_optimisation", final_optimisation); v("verify", verify); v("graph", graph);
   }
   void check() const;
 };
@@ -94,6 +99,7 @@ struct LoopRecord {
 
 struct LoopStats {
   int queries = 0, candidates = 0, verified = 0, accepted = 0;
+  int consistent_loops = 0;  ///< accepted loops the map already agreed with (no optimisation needed)
   std::map<std::string, int> rejected;  ///< by reason
   int pgo_runs = 0;
   double pgo_ms_total = 0, pgo_ms_max = 0;

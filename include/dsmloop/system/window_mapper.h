@@ -68,7 +68,7 @@ class WindowMapper {
   /// With loop closing on: the covisible part of the window takes only keyframes at most
   /// `recent` keyframes older than the newest, or ones a loop correction has made consistent
   /// with the current map (id <= the horizon set by reusableUpTo). A drifted map is not reused
-  /// before a loop has corrected it. recent = 0: no gate (DSM's reuse of the whole map).
+  /// before a loop has corrected it. recent = -1: no gate (DSM's reuse of the whole map).
   void setReuseGate(int recent) { reuse_recent_ = recent; }
   /// After a loop correction (mapper idle): keyframes up to this id may be reused.
   void reusableUpTo(int id) { reuse_horizon_ = std::max(reuse_horizon_, id); }
@@ -111,7 +111,7 @@ class WindowMapper {
   /// Segment of the keyframe being mapped (from its job; the tracking side owns the counter).
   int segment_ = 0;
   std::vector<Keyframe*> window_;  ///< active window of the current segment, by id
-  int reuse_recent_ = 0, reuse_horizon_ = -1;  ///< see setReuseGate
+  int reuse_recent_ = -1, reuse_horizon_ = -1;  ///< see setReuseGate
   std::vector<bool> left_window_;  ///< by keyframe id: found outside the window (final hook called)
   KeyframeDatabase database_;
 };
