@@ -45,24 +45,29 @@ const bool registered = dsmloop::app::registerCommand("demo", [](CLI::App& root,
     const dsmloop::synth::SynthResult sr = dsmloop::synth::renderDataset(so, data);
     const double len = dsmloop::pathLength(sr.ground_truth);
     std::printf("rendered in %.1f s; path length %.2f m\n\n", sr.wall_s, len);
-    std::printf("%-34s %8s %8s %10s %10s %9s\n", "configuration", "tracked", "kfs", "APE [m]", "APE/path", "frames/s");
-    for (const bool corners : {true, false}) {
+    std::printf("%-34s %8s %8s %10s %10s %9s %6s\n", "configuration", "tracked", "kfs", "APE [m]", "APE/path", "frames/s", "loops");
+    struct Variant {
+      const char* label;
+      bool corners, loop;
+    };
+    for (const Variant& v : {Variant{"SLAM: corners + loop closure", true, true}, Variant{"loop closure off (odometry)", true, false},
+                             Variant{"loops off, FAST corners off", false, false}}) {
       dsmloop::RunConfig cfg;
-      cfg.system.corners = corners;
-      const std::string out = (base / (corners ? "run_corners_on" : "run_corners_off")).string();
+      cfg.system.corners = v.corners;
+      cfg.system.loop.enabled = v.loop;
+      const std::string out = (base / (std::string("run_") + (v.corners ? "corners" : "nocorners") + (v.loop ? "_loop" : ""))).string();
       const dsmloop::RunSummary s = dsmloop::runDataset(data, cfg, out, true);
       const dsmloop::Trajectory est = dsmloop::readTrajectory(out + "/trajectory.txt");
       dsmloop::EvalOptions eo;
       eo.align = true;
       eo.correct_scale = true;
       const dsmloop::EvalResult r = dsmloop::evaluate(sr.ground_truth, est, eo);
-      std::printf("%-34s %4zu/%-4zu %7zu %10.4f %9.3f%% %9.1f\n",
-                  corners ? "odometry, FAST corners on" : "odometry, FAST corners off", s.frames_tracked, s.frames,
-                  s.keyframes, r.ape.stats.rmse, 100.0 * r.ape.stats.rmse / len, s.fps);
+      std::printf("%-34s %4zu/%-4zu %7zu %10.4f %9.3f%% %9.1f %6d\n", v.label, s.frames_tracked, s.frames, s.keyframes,
+                  r.ape.stats.rmse, 100.0 * r.ape.stats.rmse / len, s.fps, s.loops_accepted);
       std::fflush(stdout);
     }
     std::printf("\n(APE: RMSE of positions after Sim(3) alignment to the exact ground truth.)\n");
-    std::printf("Loop closure is not implemented yet: this demo shows the odometry with its covisible map.\n");
+    std::printf("(loops: loop closures accepted; the sequence passes its start more than once.)\n");
     if (keep) std::printf("dataset and results kept in %s\n", base.string().c_str());
     else fs::remove_all(base);
     exit_code = 0;

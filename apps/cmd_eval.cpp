@@ -16,6 +16,7 @@
 #include "dsmloop/eval/plot.h"
 #include "dsmloop/io/dataset.h"
 #include "dsmloop/io/trajectory.h"
+#include "dsmloop/loop/loop_io.h"
 #include "dsmloop/util/error.h"
 #include "dsmloop/util/options_io.h"
 
@@ -37,7 +38,7 @@ struct EvalCliArgs {
   bool json_stdout = false;  ///< --json without a value: the JSON object alone on stdout
   bool delta_unit_given = false;
   std::string json_file;  ///< --json-file FILE
-  std::string plot_out, plot_plane = "auto";
+  std::string plot_out, plot_plane = "auto", loops_file;
   bool strict_stamps = false;
   EvalOptions options;
 };
@@ -140,6 +141,9 @@ std::string plotSvg(const EvalResult& r, const PlotData& d) {
     svg += fmt::format("<line x1=\"{:.2f}\" y1=\"{:.2f}\" x2=\"{:.2f}\" y2=\"{:.2f}\" stroke=\"rgb({},{},{})\"/>\n",
                        X(a), Y(a), X(b), Y(b), static_cast<int>(255 * u), 0, static_cast<int>(255 * (1 - u)));
   }
+  svg += "</g>\n<g id=\"loops\" stroke=\"#28aa28\" stroke-width=\"1\">\n";
+  for (const auto& [a, b] : d.loops)
+    svg += fmt::format("<line x1=\"{:.2f}\" y1=\"{:.2f}\" x2=\"{:.2f}\" y2=\"{:.2f}\"/>\n", X(a), Y(a), X(b), Y(b));
   svg += "</g>\n";
   const char* names = "xyz";
   svg += fmt::format(
@@ -197,6 +201,7 @@ void resolveArgs(EvalCliArgs& a) {
     a.options.delta_unit = u;
   }
   if (a.camera != 0 && a.camera != 1) throw InputError(fmt::format("--camera {}: expected 0 or 1", a.camera));
+  if (!a.loops_file.empty() && a.plot_out.empty()) throw InputError("eval: --loops draws on the top view: it needs --plot FILE");
   if (!a.plot_out.empty()) {
     const std::string e = lowerExtension(a.plot_out);
     if (e != ".svg" && e != ".png" && e != ".jpg" && e != ".jpeg" && e != ".bmp")
@@ -279,7 +284,8 @@ int runEval(EvalCliArgs a) {
   if (!a.aligned_out.empty()) writeTrajectory(a.aligned_out, r.est_aligned, TrajectoryFormat::Tum);
   if (!a.errors_out.empty()) writeText(a.errors_out, errorsCsv(r.ape, r.rpe));
   if (!a.plot_out.empty()) {
-    const PlotData d = preparePlot(r, a.plot_plane);
+    PlotData d = preparePlot(r, a.plot_plane);
+    if (!a.loops_file.empty()) addLoopEdges(d, r, readAcceptedLoops(a.loops_file));
     if (lowerExtension(a.plot_out) == ".svg") writeText(a.plot_out, plotSvg(r, d));
     else writePlotPng(a.plot_out, d);
   }
@@ -351,6 +357,7 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
   cmd->add_option("--json-file", args->json_file, "write the full results as JSON to FILE");
   cmd->add_option("--save-aligned", args->aligned_out, "write the associated, aligned estimate (TUM)");
   cmd->add_option("--save-errors", args->errors_out, "write the per-pose errors (CSV)");
+  cmd->add_option("--loops", args->loops_file, "with --plot: draw the accepted loops of this loops.csv (dsmloop run's output) on the top view");
   cmd->add_option("--plot", args->plot_out,
                   "FILE.png: top view, x/y/z and APE over time; FILE.svg: top view coloured by APE");
   cmd->add_option("--plot-plane", args->plot_plane, "auto|xy|xz|yz: the top view's plane (auto: the two axes of largest extent)")

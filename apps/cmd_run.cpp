@@ -58,8 +58,8 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     }
     if (args->dataset.empty()) throw dsmloop::InputError("run: a DATASET argument is required");
     const dsmloop::RunSummary s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress);
-    std::printf("frames %zu, tracked %zu, keyframes %zu, points %zu, lost %d, skipped %d, %.1f frames/s\n", s.frames,
-                s.frames_tracked, s.keyframes, s.points, s.lost, s.skipped, s.fps);
+    std::printf("frames %zu, tracked %zu, keyframes %zu, points %zu, lost %d, skipped %d, loops %d, %.1f frames/s\n", s.frames,
+                s.frames_tracked, s.keyframes, s.points, s.lost, s.skipped, s.loops_accepted, s.fps);
     if (std::abs(s.focalScale() - 1.0) > 1e-4)
       std::printf("focal lengths refined by the map: x%.4f (fx %.2f, given %.2f)\n", s.focalScale(), s.fx_refined, s.fx_given);
     if (s.frames_tracked == 0)

@@ -10,6 +10,8 @@
 #include <sstream>
 
 #include "dsmloop/eval/plot.h"
+
+#include <optional>
 #include "dsmloop/util/error.h"
 
 namespace dsmloop {
@@ -55,7 +57,7 @@ PlotData preparePlot(const EvalResult& r, const std::string& plane) {
 
 namespace {
 
-const cv::Scalar kBlack(0, 0, 0), kGrid(225, 225, 225), kRef(160, 160, 160), kEst(210, 100, 0), kErr(30, 30, 210);
+const cv::Scalar kBlack(0, 0, 0), kGrid(225, 225, 225), kRef(160, 160, 160), kEst(210, 100, 0), kErr(30, 30, 210), kLoop(40, 170, 40);
 const int kFont = cv::FONT_HERSHEY_SIMPLEX;
 
 /// A "nice" tick step (1, 2 or 5 times a power of ten) giving about `target` intervals over span.
@@ -146,6 +148,27 @@ void legendEntry(cv::Mat& img, cv::Point at, const cv::Scalar& c, const std::str
 
 }  // namespace
 
+size_t addLoopEdges(PlotData& d, const EvalResult& r, const std::vector<std::pair<int64_t, int64_t>>& loops_t_ns,
+                    double max_dt_s) {
+  const std::vector<int64_t>& ts = r.est_aligned.t_ns;
+  auto nearest = [&](int64_t t) -> std::optional<Vec3> {
+    if (ts.empty()) return std::nullopt;
+    auto it = std::lower_bound(ts.begin(), ts.end(), t);
+    size_t i = static_cast<size_t>(it - ts.begin());
+    if (i == ts.size() || (i > 0 && std::llabs(ts[i - 1] - t) < std::llabs(ts[i] - t))) --i;
+    if (std::llabs(ts[i] - t) * 1e-9 > max_dt_s) return std::nullopt;
+    return r.est_aligned.T_world_cam[i].translation();
+  };
+  size_t n = 0;
+  for (const auto& [tq, tm] : loops_t_ns) {
+    const auto a = nearest(tq), b = nearest(tm);
+    if (!a || !b) continue;
+    d.loops.push_back({*a, *b});
+    ++n;
+  }
+  return n;
+}
+
 void writePlotPng(const std::string& path, const PlotData& d) {
   const int W = 1500, H = 1020;
   cv::Mat img(H, W, CV_8UC3, cv::Scalar(248, 248, 248));
@@ -173,6 +196,7 @@ void writePlotPng(const std::string& path, const PlotData& d) {
   top.draw(img, ux, uy, fmt::format("top view ({}{} plane)", names[d.ax], names[d.ay]));
   top.polyline(img, ref_c[d.ax], ref_c[d.ay], kRef, 3);
   top.polyline(img, est_c[d.ax], est_c[d.ay], kEst, 2);
+  for (const auto& [a, b] : d.loops) top.polyline(img, {a[d.ax], b[d.ax]}, {a[d.ay], b[d.ay]}, kLoop, 1);
   if (n) {
     const cv::Point2d s = top.px(ref_c[d.ax][0], ref_c[d.ay][0]);
     cv::circle(img, cv::Point(static_cast<int>(s.x), static_cast<int>(s.y)), 5, kBlack, 1, cv::LINE_AA);
@@ -184,6 +208,9 @@ void writePlotPng(const std::string& path, const PlotData& d) {
   legendEntry(img, {90, y}, kRef, "reference (ground truth, associated poses)");
   legendEntry(img, {90, y + 24}, kEst, fmt::format("estimate, aligned (scale {:.6g})", d.scale));
   legendEntry(img, {90, y + 48}, kErr, "APE");
+  if (!d.loops.empty()) {
+    legendEntry(img, {500, y}, kLoop, fmt::format("{} loop edges", d.loops.size()));
+  }
   y += 90;
   const ErrorStats& st = d.ape_stats;
   if (st.count) {

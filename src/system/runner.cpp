@@ -223,6 +223,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   {
     LoopStats ls;
     if (loops) ls = loops->stats();
+    sum.loops_accepted = ls.accepted;
     j["loops"] = loopStatsJson(ls, loops != nullptr);
     if (config.system.loop.enabled && !loops) j["loops"]["disabled_reason"] = "no vocabulary";
   }

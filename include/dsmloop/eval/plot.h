@@ -25,9 +25,17 @@ struct PlotData {
   double scale = 1;                ///< alignment scale
   ErrorStats ape_stats;
   bool by_index = false;           ///< KITTI: the time axis is the pose index
+  /// Loop edges to draw on the top view (`eval --loops`): aligned estimate positions of the two
+  /// keyframes of each accepted loop.
+  std::vector<std::pair<Vec3, Vec3>> loops;
 };
 /// plane as for plotAxes. Throws InputError for a bad plane name.
 PlotData preparePlot(const EvalResult& r, const std::string& plane);
+/// Adds loop edges given by the timestamps of their two keyframes (loops.csv's accepted rows):
+/// each end is the aligned estimate's pose nearest in time (within max_dt_s; an edge with an end
+/// farther away is skipped). Returns the number of edges added.
+size_t addLoopEdges(PlotData& d, const EvalResult& r, const std::vector<std::pair<int64_t, int64_t>>& loops_t_ns,
+                    double max_dt_s = 0.05);
 
 /// Writes the PNG figure (or any format cv::imwrite knows from the extension). Throws InputError
 /// naming the file when it cannot be written.

@@ -36,6 +36,7 @@ struct RunSummary {
   size_t frames = 0, frames_tracked = 0, keyframes = 0, points = 0;
   int lost = 0, skipped = 0, dropped = 0;
   int relocalisations = 0;  ///< losses after which the old map was resumed
+  int loops_accepted = 0;   ///< loop closures in the final map (0 with loops off)
   bool initialised = false;  ///< the run ended with a map to track against
   InitFailure init_failure = InitFailure::None;  ///< otherwise: why not (toString: "not enough parallax", ...)
   double wall_s = 0, fps = 0;
