@@ -5,9 +5,8 @@
 #
 # usage: bench/loop_bench.sh OUT_DIR MAX_DIST_M "DATASET[:flags]..." [RUNS] [EXTRA RUN ARGS...]
 #   e.g. bench/loop_bench.sh out/lb 10 "../shared/data/kitti00_0-199 ../shared/data/kitti00_0-199:--reverse" 2
-# A dataset's ground truth for the loop check is DATASET/groundtruth_tum.txt when present, else
-# the run's gt_aligned output is not needed: loop_truth.py reads the TUM file named by $GT_<n>
-# (set LOOP_GT=path to force one for every dataset).
+# The ground truth for the loop check is DATASET/groundtruth_tum.txt, or the TUM file named by
+# LOOP_GT for every dataset of the call. Runs already done (run.json present) are reused.
 set -euo pipefail
 out=$1; maxd=$2; sets=$3; runs=${4:-1}; shift 4 || shift $#
 bin=${DSMLOOP_BIN:-build/bin/dsmloop}
@@ -20,6 +19,7 @@ for spec in $sets; do
   [[ "$spec" == *:* ]] && flags=${spec#*:}; flags=${flags//,/ }
   name=$(basename "$ds")${flags// /}
   gt=${LOOP_GT:-$ds/groundtruth_tum.txt}
+  mkdir -p "$out/$name"
   for r in $(seq 1 "$runs"); do
     for l in off on; do
       d="$out/$name/$l.$r"

@@ -45,6 +45,7 @@ constexpr int kFeatureVectorDepth = 1;
 }  // namespace
 
 void LoopClosingOptions::check() const {
+  requireOption(max_drift_share >= 0, "loop.max_drift_share", "must be >= 0 (0: off)");
   requireOption(reuse_recent >= -1, "loop.reuse_recent", "must be >= -1 (-1: no gate)");
   requireOption(candidates >= 1, "loop.candidates", "must be >= 1");
   requireOption(min_score_ratio >= 0, "loop.min_score_ratio", "must be >= 0");
@@ -383,6 +384,26 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
       ++stats_.accepted;
       ++stats_.consistent_loops;
       break;
+    }
+    if (options_.max_drift_share > 0 && m.segment == q.segment) {
+      // Distance travelled from m to q (current poses) against the loop's disagreement with the map.
+      double travelled = 0;
+      const Vertex* prev = nullptr;
+      for (auto it = vertices_.find(m.id); it != vertices_.end() && it->first <= q.id; ++it) {
+        if (it->second->segment != q.segment) continue;
+        if (prev) travelled += (it->second->current().translation() - prev->current().translation()).norm();
+        prev = it->second.get();
+      }
+      // Query centre in the match's frame, as the loop measures it and as the map has it (match units).
+      const Vec3 c_loop = res.S_match_query.translation();
+      const Vec3 c_map = (m.current().inverse() * q.current()).translation();
+      const double disagreement = (c_loop - c_map).norm();  // match units = world units here (current pose scale 1)
+      if (disagreement > options_.max_drift_share * travelled) {
+        edges_.pop_back();
+        records_.back().reason = "implausible";
+        ++stats_.rejected["implausible"];
+        continue;
+      }
     }
     if (optimiseAndPost(e.record, s->retired_ns)) break;  // one loop per query
   }

@@ -323,6 +323,34 @@ TEST_F(EvalCli, SvgPlotIsWrittenAndDeterministic) {
   EXPECT_EQ(run("eval " + rp + " " + ep + " --plot " + a + " --plot-plane ab").code, 2);
 }
 
+TEST_F(EvalCli, LoopEdgesFromLoopsCsvAreDrawn) {
+  std::string ref, est;
+  for (int i = 0; i < 15; ++i) {
+    ref += fmt(i, std::cos(0.5 * i), std::sin(0.5 * i), 0);
+    est += fmt(i, std::cos(0.5 * i), std::sin(0.5 * i), 0.01 * i);
+  }
+  const std::string rp = write("ref.txt", ref), ep = write("est.txt", est);
+  // Two accepted loops (poses 13 -> 1, 14 -> 2), one rejected, one whose pose does not exist.
+  const std::string loops = write("loops.csv",
+      "query_kf,match_kf,query_t_ns,match_t_ns,bow_score,orb_matches,pnp_inliers_query,pnp_inliers_match,"
+      "projection_matches,sim3_inliers,mean_residual_px,scale,accepted,reason\n"
+      "13,1,13000000000,1000000000,0.2,80,40,40,90,85,0.8,1.0,1,-\n"
+      "14,2,14000000000,2000000000,0.2,80,40,40,90,85,0.8,1.0,1,-\n"
+      "12,3,12000000000,3000000000,0.1,10,0,0,0,0,0,1.0,0,few_matches\n"
+      "99,3,99000000000,3000000000,0.2,80,40,40,90,85,0.8,1.0,1,-\n");
+  const std::string svg = (dir_ / "l.svg").string();
+  ASSERT_EQ(run("eval " + rp + " " + ep + " -as --plot " + svg + " --loops " + loops).code, 0);
+  std::ifstream f(svg);
+  const std::string s((std::istreambuf_iterator<char>(f)), {});
+  const size_t g = s.find("id=\"loops\"");
+  ASSERT_NE(g, std::string::npos);
+  size_t lines = 0;
+  for (size_t p = s.find("<line", g); p != std::string::npos; p = s.find("<line", p + 1)) ++lines;
+  EXPECT_EQ(lines, 2u);
+  EXPECT_EQ(run("eval " + rp + " " + ep + " --loops " + loops).code, 2);  // --loops needs --plot
+  EXPECT_EQ(run("eval " + rp + " " + ep + " --plot " + svg + " --loops " + write("bad.csv", "a,b\n")).code, 2);
+}
+
 TEST_F(EvalCli, ConfigFileOverridesFlags) {
   std::string ref, est;
   for (int i = 0; i < 10; ++i) {

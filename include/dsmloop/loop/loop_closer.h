@@ -69,6 +69,14 @@ struct LoopClosingOptions {
   /// the current map: a drifted part of the map is reused only after a loop has corrected it.
   /// -1: no gate (DSM's reuse of the whole map).
   int reuse_recent = 0;
+  /// A verified loop that needs an optimisation is first compared with the map: the translation
+  /// between the two keyframes that the loop measures and the one the map has now may differ by
+  /// the drift accumulated on the way between them, taken as at most this share of the distance
+  /// travelled from the matched keyframe to the query (issue 17 calls a loop false beyond 20 %
+  /// against the ground truth). Beyond it the loop is rejected as "implausible" without the
+  /// pose-graph optimisation it would otherwise cost (about a second on a few hundred keyframes
+  /// with GNC rejecting it). Only within one map segment. 0: off.
+  double max_drift_share = 0.2;
   bool final_optimisation = true; ///< a last pose-graph optimisation over all loops at the end of the run
   Sim3VerifyOptions verify;
   PoseGraphOptions graph;
@@ -81,7 +89,7 @@ struct LoopClosingOptions {
     v("odometry_translation_sigma", odometry_translation_sigma); v("odometry_rotation_sigma_deg", odometry_rotation_sigma_deg);
     v("odometry_scale_sigma", odometry_scale_sigma); v("loop_translation_sigma", loop_translation_sigma);
     v("loop_rotation_sigma_deg", loop_rotation_sigma_deg); v("loop_scale_sigma", loop_scale_sigma);
-    v("reuse_recent", reuse_recent); v("final_optimisation", final_optimisation); v("verify", verify); v("graph", graph);
+    v("reuse_recent", reuse_recent); v("max_drift_share", max_drift_share); v("final_optimisation", final_optimisation); v("verify", verify); v("graph", graph);
   }
   void check() const;
 };
