@@ -58,6 +58,11 @@ class LoopPipeline : public ::testing::Test {
     cfg.system.mapping_thread = false;
     cfg.system.ba.focal_prior = 0;
     cfg.system.loop.enabled = loop;
+    // No reuse of old keyframes before a loop has corrected them: with DSM's reuse (the default,
+    // loop.reuse_recent -1) the drifted first lap breaks the tracker before the revisit on this
+    // sequence (0.90 m with loops off and on alike; the broken map's loops are rejected, none is
+    // accepted: docs/BENCHMARKS.md), and there is no drifting map left for a loop to correct.
+    cfg.system.loop.reuse_recent = 0;
     return cfg;
   }
   static double ape(const std::string& out) {

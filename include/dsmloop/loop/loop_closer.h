@@ -64,11 +64,15 @@ struct LoopClosingOptions {
   /// from ~30-100 corners, looser.
   double odometry_translation_sigma = 0.03, odometry_rotation_sigma_deg = 0.5, odometry_scale_sigma = 0.03;
   double loop_translation_sigma = 0.02, loop_rotation_sigma_deg = 0.5, loop_scale_sigma = 0.02;
-  /// While loops are on, the mapper's covisible keyframes (DSM's LMCW) are taken only among the
-  /// newest `reuse_recent` keyframes (0: none) or among those a loop correction has made consistent with
-  /// the current map: a drifted part of the map is reused only after a loop has corrected it.
-  /// -1: no gate (DSM's reuse of the whole map).
-  int reuse_recent = 0;
+  /// With loops on, the mapper's covisible keyframes (DSM's LMCW) may be restricted to the newest
+  /// `reuse_recent` keyframes and those a loop correction has made consistent with the current
+  /// map: a drifted part of the map is then reused only after a loop has corrected it. -1 (the
+  /// default): no restriction, DSM's reuse of the whole map. Measured (docs/BENCHMARKS.md): 0
+  /// turns a rendered room loop with a 1 % focal error from 1.25 m into 0.018 m (deterministic
+  /// mode), but raises KITTI 0-199 backwards from 0.69-0.78 to 1.07-1.23 m, where reusing
+  /// consistent old keyframes holds the scale; a photometric agreement test in place of the age
+  /// rule did neither (1.24 m, 1.25 m).
+  int reuse_recent = -1;
   /// A verified loop that needs an optimisation is first compared with the map: the translation
   /// between the two keyframes that the loop measures and the one the map has now may differ by
   /// the drift accumulated on the way between them, taken as at most this share of the distance
