@@ -157,11 +157,19 @@ void LoopCloser::addKeyframe(const Keyframe& kf, const PinholeCamera& camera) {
   }
   std::unique_lock<std::mutex> lock(mutex_);
   queue_.push_back(std::move(s));
+  wakeOrDrain(lock);
+}
+
+void LoopCloser::wakeOrDrain(std::unique_lock<std::mutex>& lock) {
   if (threaded_) {
     lock.unlock();
     cv_.notify_all();
     return;
   }
+  drainInline(lock);
+}
+
+void LoopCloser::drainInline(std::unique_lock<std::mutex>& lock) {
   while (canProcess()) {
     auto next = std::move(queue_.front());
     queue_.pop_front();
@@ -186,11 +194,7 @@ void LoopCloser::run() {
 void LoopCloser::waitIdle() {
   std::unique_lock<std::mutex> lock(mutex_);
   if (!threaded_) {
-    while (canProcess()) {
-      auto next = std::move(queue_.front());
-      queue_.pop_front();
-      process(std::move(next), lock);
-    }
+    drainInline(lock);
     return;
   }
   cv_.wait(lock, [this] { return !busy_ && (queue_.empty() || pending_.has_value()); });
@@ -229,16 +233,7 @@ void LoopCloser::correctionApplied(int generation) {
   }
   if (pending_retired_ns_ > 0) stats_.latency_ms.push_back((steadyNs() - pending_retired_ns_) * 1e-6);
   pending_retired_ns_ = 0;
-  if (threaded_) {
-    lock.unlock();
-    cv_.notify_all();
-    return;
-  }
-  while (canProcess()) {
-    auto next = std::move(queue_.front());
-    queue_.pop_front();
-    process(std::move(next), lock);
-  }
+  wakeOrDrain(lock);
 }
 
 void LoopCloser::addVertex(const Snapshot& s) {

@@ -180,6 +180,9 @@ class LoopCloser {
     int record = -1;     ///< loop edges: index into records_
   };
   void run();
+  /// After new work: wakes the thread, or (inline mode) processes what can be processed now.
+  void wakeOrDrain(std::unique_lock<std::mutex>& lock);
+  void drainInline(std::unique_lock<std::mutex>& lock);
   /// Processes one snapshot (lock held by caller released inside for the heavy parts).
   void process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mutex>& lock);
   void addVertex(const Snapshot& s);
