@@ -67,7 +67,7 @@ const bool registered = dsmloop::app::registerCommand("demo", [](CLI::App& root,
       std::fflush(stdout);
     }
     std::printf("\n(APE: RMSE of positions after Sim(3) alignment to the exact ground truth.)\n");
-    std::printf("(loops: loop closures accepted; the sequence passes its start more than once.)\n");
+    std::printf("(loops: loop closures accepted; the camera passes its start again after one lap.)\n");
     if (keep) std::printf("dataset and results kept in %s\n", base.string().c_str());
     else fs::remove_all(base);
     exit_code = 0;
