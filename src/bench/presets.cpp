@@ -26,7 +26,7 @@ const Preset& findPreset(const std::string& name) {
 bool presetAvailable(const Preset& p, bool run_has_loop) { return !p.loop_closure || run_has_loop; }
 
 std::string presetUnavailableReason(const Preset& p, bool run_has_loop) {
-  return presetAvailable(p, run_has_loop) ? "" : "loop closure is not implemented yet";
+  return presetAvailable(p, run_has_loop) ? "" : "this dsmloop binary has no loop closure (run --loop)";
 }
 
 std::vector<std::string> presetRunArgs(const Preset& p, bool run_has_loop) {

@@ -75,7 +75,7 @@ echo '{"frames": 60, "frames_tracked": 58, "keyframes": 7, "lost": 0, "initialis
 TEST_F(BenchCli, RunsResumesAndReportsFailures) {
   const auto r = runDsmloop(benchRun(""));
   ASSERT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("dsm-loop: loop closure is not implemented yet; skipped"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("dsm-loop: this dsmloop binary has no loop closure (run --loop); skipped"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("6 runs planned, 0 already finished, 6 to run"), std::string::npos) << r.out;
   EXPECT_EQ(lineCount(dir_ / "calls.txt"), 6u);
   // the preset's arguments reach `dsmloop run`

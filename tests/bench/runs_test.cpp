@@ -73,7 +73,7 @@ TEST(Presets, TableAndArguments) {
   EXPECT_EQ(std::string(presets()[0].name), "dsm");
   const Preset& loop = findPreset("dsm-loop");
   EXPECT_FALSE(presetAvailable(loop, false));
-  EXPECT_EQ(presetUnavailableReason(loop, false), "loop closure is not implemented yet");
+  EXPECT_EQ(presetUnavailableReason(loop, false), "this dsmloop binary has no loop closure (run --loop)");
   EXPECT_TRUE(presetAvailable(loop, true));
   EXPECT_TRUE(presetAvailable(findPreset("dsm"), false));
   EXPECT_EQ(presetRunArgs(findPreset("dsm"), false), (std::vector<std::string>{"--corners", "off"}));
