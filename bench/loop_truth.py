@@ -5,7 +5,10 @@ usage: bench/loop_truth.py RUN_DIR GT_TUM [--max-dist M] [--max-angle DEG] [--mi
 
 A loop (row of RUN_DIR/loops.csv with accepted = 1) is false when the ground-truth camera
 centres of its two keyframes are more than --max-dist apart (10 m, issue 17's rule for the street;
-use about 1 m in a room). A revisit is a keyframe (RUN_DIR/keyframes.txt) whose ground-truth pose
+use about 1 m in a room), or (loops.csv with the tx ty tz columns) when its translation, scaled by
+the Sim(3) alignment of the run's keyframes to the ground truth, disagrees with the ground truth's
+by more than 20 % of the distance travelled from the matched keyframe to the query (issue 17's
+second rule). A revisit is a keyframe (RUN_DIR/keyframes.txt) whose ground-truth pose
 has an earlier one at least --min-gap-frames frames before it, within --max-dist and with viewing
 directions within --max-angle; consecutive revisit keyframes form one revisit event, closed when
 an accepted loop's query keyframe lies in it (or within 2 s after it). Prints one line of JSON.
@@ -31,6 +34,23 @@ def forward(q):  # camera z axis in the world (q = qx qy qz qw)
     return np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])
 
 
+def rotation(q):  # q = qx qy qz qw -> camera-to-world rotation matrix
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def alignment_scale(est, ref):  # Umeyama's scale of the Sim(3) mapping est onto ref
+    me, mr = est.mean(0), ref.mean(0)
+    e, r = est - me, ref - mr
+    u, d, vt = np.linalg.svd(r.T @ e / len(est))
+    s = np.eye(3)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:
+        s[2, 2] = -1
+    return float(np.trace(np.diag(d) @ s) / (e ** 2).sum(1).mean())
+
+
 def main(a):
     run, gt_path = a[0], a[1]
     opt = {'--max-dist': 10.0, '--max-angle': 30.0, '--min-gap-frames': 100}
@@ -43,19 +63,31 @@ def main(a):
         i = np.clip(i, 1, len(gt_t) - 1)
         return np.where(np.abs(gt_t[i - 1] - ts) < np.abs(gt_t[i] - ts), i - 1, i)
 
-    loops = []
+    loops, trans = [], []
     for line in open(run + '/loops.csv').readlines()[1:]:
         f = line.strip().split(',')
         if len(f) >= 14 and f[12] == '1':
             loops.append((int(f[2]) * 1e-9, int(f[3]) * 1e-9))
-    false = []
-    for tq, tm in loops:
+            trans.append(np.array([float(x) for x in f[14:17]]) if len(f) >= 17 else None)
+    kt, kp, _ = load_tum(run + '/keyframes.txt')
+    scale = alignment_scale(kp, gt_p[near(kt)]) if len(kt) >= 3 else None
+    travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gt_p, axis=0), axis=1))])
+    false, translation_checked = [], 0
+    for (tq, tm), t_loop in zip(loops, trans):
         iq, im = near(np.array([tq, tm]))
         d = np.linalg.norm(gt_p[iq] - gt_p[im])
         if d > opt['--max-dist']:
             false.append({'query_t': tq, 'match_t': tm, 'gt_distance_m': round(float(d), 3)})
+            continue
+        if t_loop is not None and scale is not None:
+            translation_checked += 1
+            t_gt = rotation(gt_q[im]).T @ (gt_p[iq] - gt_p[im])
+            err = np.linalg.norm(scale * t_loop - t_gt)
+            path = abs(travelled[iq] - travelled[im])
+            if err > 0.2 * path:
+                false.append({'query_t': tq, 'match_t': tm, 'gt_distance_m': round(float(d), 3),
+                              'translation_error_m': round(float(err), 3), 'travelled_m': round(float(path), 3)})
     # Revisits among the keyframes.
-    kt, _, _ = load_tum(run + '/keyframes.txt')
     ki = near(kt)
     fwd = np.array([forward(q) for q in gt_q])
     cos_max = np.cos(np.radians(opt['--max-angle']))
@@ -75,7 +107,7 @@ def main(a):
         elif r:
             events.append([k, k])
     closed = sum(1 for s, e in events if any(s - 0.5 <= tq <= e + 2.0 for tq, _ in loops))
-    print(json.dumps({'accepted': len(loops), 'false': len(false), 'revisit_events': len(events), 'closed': closed,
+    print(json.dumps({'accepted': len(loops), 'false': len(false), 'translation_checked': translation_checked, 'revisit_events': len(events), 'closed': closed,
                       'recall': round(closed / len(events), 3) if events else None, 'false_loops': false[:10]}))
 
 

@@ -14,7 +14,7 @@ namespace dsmloop {
 namespace {
 constexpr const char* kHeader =
     "query_kf,match_kf,query_t_ns,match_t_ns,bow_score,orb_matches,pnp_inliers_query,pnp_inliers_match,"
-    "projection_matches,sim3_inliers,mean_residual_px,scale,accepted,reason";
+    "projection_matches,sim3_inliers,mean_residual_px,scale,accepted,reason,tx,ty,tz";
 
 double median(std::vector<double> v) {
   if (v.empty()) return 0;
@@ -31,10 +31,11 @@ void writeLoopsCsv(const std::string& path, const std::vector<LoopRecord>& recor
   out << kHeader << "\n";
   for (const LoopRecord& r : records) {
     const Sim3VerifyResult& v = r.verification;
-    out << fmt::format("{},{},{},{},{:.5f},{},{},{},{},{},{:.4f},{:.6f},{},{}\n", r.query_kf, r.match_kf, r.query_t_ns,
-                       r.match_t_ns, r.bow_score, v.orb_matches, v.pnp_inliers_query, v.pnp_inliers_match,
+    const Vec3& t = v.S_match_query.translation();
+    out << fmt::format("{},{},{},{},{:.5f},{},{},{},{},{},{:.4f},{:.6f},{},{},{:.6g},{:.6g},{:.6g}\n", r.query_kf, r.match_kf,
+                       r.query_t_ns, r.match_t_ns, r.bow_score, v.orb_matches, v.pnp_inliers_query, v.pnp_inliers_match,
                        v.projection_matches, v.sim3_inliers, v.mean_residual_px, v.scale, r.accepted ? 1 : 0,
-                       r.reason.empty() ? "-" : r.reason);
+                       r.reason.empty() ? "-" : r.reason, t.x(), t.y(), t.z());
   }
   if (!out) throw InputError(path, "write failed");
 }
@@ -54,7 +55,8 @@ std::vector<std::pair<int64_t, int64_t>> readAcceptedLoops(const std::string& pa
     std::stringstream ss(line);
     std::string cell;
     while (std::getline(ss, cell, ',')) f.push_back(cell);
-    if (f.size() != 14) throw InputError(path, fmt::format("line {}: expected 14 fields, found {}", n, f.size()));
+    if (f.size() != 14 && f.size() != 17)  // 14: files written before the translation columns
+      throw InputError(path, fmt::format("line {}: expected 17 fields, found {}", n, f.size()));
     try {
       if (f[12] == "1") out.push_back({std::stoll(f[2]), std::stoll(f[3])});
     } catch (const std::exception&) {

@@ -1,6 +1,7 @@
 #pragma once
-// Loop-closure outputs: loops.csv (one row per verified candidate) and the "loops" section of
-// run.json. Format in docs/run.md ("loops.csv").
+// Loop-closure outputs: loops.csv (one row per verified candidate; tx ty tz: the query camera's
+// centre in the match camera's frame as the loop's Sim(3) measures it, match map units) and the
+// "loops" section of run.json. Format in docs/run.md ("loops.csv").
 #include <nlohmann/json_fwd.hpp>
 #include <string>
 #include <vector>
