@@ -34,6 +34,12 @@ double medianDepth(const std::vector<Vec3>& points) {
   return std::max(1e-6, z[z.size() / 2]);
 }
 
+/// A keyframe's copied view and points after its camera-frame lengths were multiplied by f.
+void rescale(LoopView& view, std::vector<Vec3>& points, double f) {
+  for (double& d : view.idepth) d /= f;
+  for (Vec3& p : points) p *= f;
+}
+
 /// x -> s x (identity rotation, no translation).
 Sim3 pureScale(double s) { return Sim3(Quat::Identity(), Vec3::Zero(), s); }
 
@@ -218,8 +224,7 @@ void LoopCloser::correctionApplied(int generation) {
     const Sim3 S_new = e.C * v.S_world_cam;
     const double f = S_new.scale() / v.S_world_cam.scale();
     v.S_world_cam = S_new;
-    for (double& d : v.view.idepth) d /= f;
-    for (Vec3& p : v.points) p *= f;
+    rescale(v.view, v.points, f);
     v.segment = corr.mergedSegment(v.segment);
   }
   // Keyframes queued before the correction was applied were copied from the uncorrected map.
@@ -227,8 +232,7 @@ void LoopCloser::correctionApplied(int generation) {
     const Sim3 S = corr.forKeyframe(s->id, s->segment) * Sim3(s->T_world_cam);
     const double f = S.scale();
     s->T_world_cam = S.se3();
-    for (double& d : s->view.idepth) d /= f;
-    for (Vec3& p : s->points) p *= f;
+    rescale(s->view, s->points, f);
     s->segment = corr.mergedSegment(s->segment);
   }
   if (pending_retired_ns_ > 0) stats_.latency_ms.push_back((steadyNs() - pending_retired_ns_) * 1e-6);
