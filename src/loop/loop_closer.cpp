@@ -35,15 +35,18 @@ double medianDepth(const std::vector<Vec3>& points) {
 }
 
 /// A keyframe's copied view and points after its camera-frame lengths were multiplied by f.
-void rescale(LoopView& view, std::vector<Vec3>& points, double f) {
+void rescale(LoopView& view, std::vector<Vec3>& points, DirectLoopSide& direct, double f) {
   for (double& d : view.idepth) d /= f;
   for (Vec3& p : points) p *= f;
+  const float inv = static_cast<float>(1.0 / f);
+  for (ReferencePoint& p : direct.points) p.idepth *= inv;
 }
 
 /// x -> s x (identity rotation, no translation).
 Sim3 pureScale(double s) { return Sim3(Quat::Identity(), Vec3::Zero(), s); }
 
 constexpr size_t kMaxSamplePoints = 300;  ///< points per vertex kept for covisibility shares
+constexpr size_t kMaxDirectPoints = 2000; ///< points per vertex kept for the direct loop refinement
 /// Direct-index level for the ORB matching: 1 (the level under the root) for the sparse grid
 /// corners; at 2 a third of the true matches fall into different nodes (docs/loop.md).
 constexpr int kFeatureVectorDepth = 1;
@@ -64,6 +67,7 @@ void LoopClosingOptions::check() const {
                    loop_rotation_sigma_deg, loop_scale_sigma})
     requireOption(v > 0, "loop.*_sigma", "must be > 0");
   verify.check();
+  direct.check();
   graph.check();
 }
 
@@ -104,6 +108,7 @@ struct LoopCloser::Snapshot {
   SE3 T_world_cam;
   LoopView view;
   std::vector<Vec3> points;  ///< sample of the keyframe's points in its camera frame
+  DirectLoopSide direct;     ///< image (shared with the map, never written) and points for the direct refinement
 };
 
 struct LoopCloser::Vertex {
@@ -112,6 +117,7 @@ struct LoopCloser::Vertex {
   Sim3 S_world_cam;  ///< original units; scale() == sc
   LoopView view;     ///< current units (idepths divided by the corrections' factors)
   std::vector<Vec3> points;  ///< current units
+  DirectLoopSide direct;     ///< current units
   std::vector<int> neighbours;  ///< vertices linked by odometry or covisibility edges
   double depth = 1;  ///< median depth of its points, original units (sets its edges' translation sigma)
   /// Current pose: camera (current units) to world.
@@ -160,6 +166,16 @@ void LoopCloser::addKeyframe(const Keyframe& kf, const PinholeCamera& camera) {
   for (const MapPoint& p : kf.points) {
     if (p.outlier || p.idepth <= 0) continue;
     if (k++ % stride == 0) s->points.push_back(camera.unproject(Vec2(p.u, p.v)) / p.idepth);
+  }
+  if (options_.direct.enabled) {
+    s->direct.camera = camera;
+    s->direct.image = kf.image;  // cv::Mat shares the buffer; the map never writes a keyframe image
+    const size_t dstride = std::max<size_t>(1, (good + kMaxDirectPoints - 1) / kMaxDirectPoints);
+    k = 0;
+    for (const MapPoint& p : kf.points) {
+      if (p.outlier || p.idepth <= 0) continue;
+      if (k++ % dstride == 0) s->direct.points.push_back({p.u, p.v, p.idepth});
+    }
   }
   std::unique_lock<std::mutex> lock(mutex_);
   queue_.push_back(std::move(s));
@@ -224,7 +240,7 @@ void LoopCloser::correctionApplied(int generation) {
     const Sim3 S_new = e.C * v.S_world_cam;
     const double f = S_new.scale() / v.S_world_cam.scale();
     v.S_world_cam = S_new;
-    rescale(v.view, v.points, f);
+    rescale(v.view, v.points, v.direct, f);
     v.segment = corr.mergedSegment(v.segment);
   }
   // Keyframes queued before the correction was applied were copied from the uncorrected map.
@@ -232,7 +248,7 @@ void LoopCloser::correctionApplied(int generation) {
     const Sim3 S = corr.forKeyframe(s->id, s->segment) * Sim3(s->T_world_cam);
     const double f = S.scale();
     s->T_world_cam = S.se3();
-    rescale(s->view, s->points, f);
+    rescale(s->view, s->points, s->direct, f);
     s->segment = corr.mergedSegment(s->segment);
   }
   if (pending_retired_ns_ > 0) stats_.latency_ms.push_back((steadyNs() - pending_retired_ns_) * 1e-6);
@@ -248,6 +264,7 @@ void LoopCloser::addVertex(const Snapshot& s) {
   v->S_world_cam = Sim3(s.T_world_cam);
   v->view = s.view;
   v->points = s.points;
+  v->direct = s.direct;
   v->depth = medianDepth(v->points);
   BowVector bow;
   vocabulary_.transform(v->view.descriptors, bow, &v->view.features, kFeatureVectorDepth);
@@ -344,9 +361,23 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
     // Verification works on copies, without the lock: the views change only in
     // correctionApplied(), which cannot run while no correction is pending.
     const LoopView qv = q.view, mv = m.view;
+    const DirectLoopSide qd = q.direct, md = m.direct;
     lock.unlock();
     Timer t;
-    const Sim3VerifyResult res = verifyLoop(qv, mv, options_.verify, seed_ + static_cast<uint64_t>(s->id) * 7919u + static_cast<uint64_t>(cid));
+    Sim3VerifyResult res = verifyLoop(qv, mv, options_.verify, seed_ + static_cast<uint64_t>(s->id) * 7919u + static_cast<uint64_t>(cid));
+    std::string direct;
+    if (res.accepted && !options_.direct.enabled) {
+      direct = "off";
+    } else if (res.accepted) {
+      const DirectLoopResult d = refineLoopDirect(qd, md, res.S_match_query, options_.direct);
+      direct = d.ok ? "ok" : d.reason;
+      spdlog::debug("loop {}-{}: direct refinement {} (explained {:.2f} / {:.2f}, {} scale pairs spread {:.3f}, scale {:.4f} -> {:.4f})", s->id, cid,
+                    direct, d.explained_query, d.explained_match, d.scale_pairs, d.scale_spread, res.S_match_query.scale(), d.S_match_query.scale());
+      if (d.ok) {
+        res.S_match_query = d.S_match_query;
+        res.scale = d.S_match_query.scale();
+      }
+    }
     const double ms = t.elapsedMs();
     lock.lock();
     stats_.verify_ms.push_back(ms);
@@ -358,6 +389,8 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
     rec.match_t_ns = m.t_ns;
     rec.bow_score = score;
     rec.verification = res;
+    rec.direct = direct;
+    if (!direct.empty()) ++stats_.direct[direct];
     rec.reason = res.accepted ? "" : res.reason;
     records_.push_back(rec);
     if (!res.accepted) {
@@ -504,6 +537,18 @@ std::optional<MapCorrection> LoopCloser::finalOptimisation() {
   std::unique_lock<std::mutex> lock(mutex_);
   if (pending_) return pending_;
   if (!options_.final_optimisation || stats_.accepted == 0) return std::nullopt;
+  {
+    std::vector<double> c;
+    for (const Edge& e : edges_)
+      if (e.kind == PoseGraphEdgeKind::Loop) {
+        const Vec7 r = poseGraphResidual(vertices_.at(e.i)->S_world_cam, vertices_.at(e.j)->S_world_cam, e.S_i_j);
+        c.push_back(r.dot(e.information * r));
+      }
+    std::sort(c.begin(), c.end());
+    double sum = 0;
+    for (double x : c) sum += x;
+    if (!c.empty()) spdlog::debug("loop: final: {} loop edges, chi2 mean {:.2f} median {:.2f} max {:.2f}", c.size(), sum / c.size(), c[c.size() / 2], c.back());
+  }
   if (optimiseAndPost(-1, 0)) return pending_;
   return std::nullopt;
 }

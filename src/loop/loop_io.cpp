@@ -14,7 +14,7 @@ namespace dsmloop {
 namespace {
 constexpr const char* kHeader =
     "query_kf,match_kf,query_t_ns,match_t_ns,bow_score,orb_matches,pnp_inliers_query,pnp_inliers_match,"
-    "projection_matches,sim3_inliers,mean_residual_px,scale,accepted,reason,tx,ty,tz";
+    "projection_matches,sim3_inliers,mean_residual_px,scale,accepted,reason,tx,ty,tz,direct";
 
 double median(std::vector<double> v) {
   if (v.empty()) return 0;
@@ -32,10 +32,10 @@ void writeLoopsCsv(const std::string& path, const std::vector<LoopRecord>& recor
   for (const LoopRecord& r : records) {
     const Sim3VerifyResult& v = r.verification;
     const Vec3& t = v.S_match_query.translation();
-    out << fmt::format("{},{},{},{},{:.5f},{},{},{},{},{},{:.4f},{:.6f},{},{},{:.6g},{:.6g},{:.6g}\n", r.query_kf, r.match_kf,
+    out << fmt::format("{},{},{},{},{:.5f},{},{},{},{},{},{:.4f},{:.6f},{},{},{:.6g},{:.6g},{:.6g},{}\n", r.query_kf, r.match_kf,
                        r.query_t_ns, r.match_t_ns, r.bow_score, v.orb_matches, v.pnp_inliers_query, v.pnp_inliers_match,
                        v.projection_matches, v.sim3_inliers, v.mean_residual_px, v.scale, r.accepted ? 1 : 0,
-                       r.reason.empty() ? "-" : r.reason, t.x(), t.y(), t.z());
+                       r.reason.empty() ? "-" : r.reason, t.x(), t.y(), t.z(), r.direct.empty() ? "-" : r.direct);
   }
   if (!out) throw InputError(path, "write failed");
 }
@@ -55,8 +55,9 @@ std::vector<std::pair<int64_t, int64_t>> readAcceptedLoops(const std::string& pa
     std::stringstream ss(line);
     std::string cell;
     while (std::getline(ss, cell, ',')) f.push_back(cell);
-    if (f.size() != 14 && f.size() != 17)  // 14: files written before the translation columns
-      throw InputError(path, fmt::format("line {}: expected 17 fields, found {}", n, f.size()));
+    // 14: files written before the translation columns, 17: before the direct refinement's
+    if (f.size() != 14 && f.size() != 17 && f.size() != 18)
+      throw InputError(path, fmt::format("line {}: expected 18 fields, found {}", n, f.size()));
     try {
       if (f[12] == "1") out.push_back({std::stoll(f[2]), std::stoll(f[3])});
     } catch (const std::exception&) {
@@ -69,6 +70,8 @@ std::vector<std::pair<int64_t, int64_t>> readAcceptedLoops(const std::string& pa
 nlohmann::json loopStatsJson(const LoopStats& s, bool enabled) {
   nlohmann::json rej = nlohmann::json::object();
   for (const auto& [why, n] : s.rejected) rej[why] = n;
+  nlohmann::json direct = nlohmann::json::object();
+  for (const auto& [what, n] : s.direct) direct[what] = n;
   return {{"enabled", enabled},
           {"queries", s.queries},
           {"candidates", s.candidates},
@@ -76,6 +79,7 @@ nlohmann::json loopStatsJson(const LoopStats& s, bool enabled) {
           {"accepted", s.accepted},
           {"accepted_consistent", s.consistent_loops},
           {"rejected", rej},
+          {"direct_refinement", direct},
           {"pgo_runs", s.pgo_runs},
           {"pgo_ms_total", s.pgo_ms_total},
           {"pgo_ms_max", s.pgo_ms_max},

@@ -31,6 +31,7 @@
 
 #include "dsmloop/geometry/sim3.h"
 #include "dsmloop/io/camera.h"
+#include "dsmloop/loop/direct_loop_refine.h"
 #include "dsmloop/loop/pose_graph.h"
 #include "dsmloop/loop/sim3_verify.h"
 #include "dsmloop/mapping/map.h"
@@ -83,6 +84,9 @@ struct LoopClosingOptions {
   double max_drift_share = 0.2;
   bool final_optimisation = true; ///< a last pose-graph optimisation over all loops at the end of the run
   Sim3VerifyOptions verify;
+  /// Direct re-measurement of every verified loop (direct_loop_refine.h): the corners' Sim(3) is
+  /// good to 1-5 % of the loop's length, the photometric alignment to a few tenths of a percent.
+  DirectLoopOptions direct;
   PoseGraphOptions graph;
 
   template <class V>
@@ -93,7 +97,7 @@ struct LoopClosingOptions {
     v("odometry_translation_sigma", odometry_translation_sigma); v("odometry_rotation_sigma_deg", odometry_rotation_sigma_deg);
     v("odometry_scale_sigma", odometry_scale_sigma); v("loop_translation_sigma", loop_translation_sigma);
     v("loop_rotation_sigma_deg", loop_rotation_sigma_deg); v("loop_scale_sigma", loop_scale_sigma);
-    v("reuse_recent", reuse_recent); v("max_drift_share", max_drift_share); v("final_optimisation", final_optimisation); v("verify", verify); v("graph", graph);
+    v("reuse_recent", reuse_recent); v("max_drift_share", max_drift_share); v("final_optimisation", final_optimisation); v("verify", verify); v("direct", direct); v("graph", graph);
   }
   void check() const;
 };
@@ -103,7 +107,8 @@ struct LoopRecord {
   int query_kf = -1, match_kf = -1;
   int64_t query_t_ns = 0, match_t_ns = 0;
   double bow_score = 0;
-  Sim3VerifyResult verification;
+  Sim3VerifyResult verification;  ///< S_match_query: the Sim(3) the loop edge uses (the direct one when `direct` is "ok")
+  std::string direct;             ///< the direct refinement: "ok", its failure reason (the corners' Sim(3) kept), "off", or "" (not verified)
   bool accepted = false;        ///< in the map after its pose-graph optimisation
   std::string reason;           ///< why not ("" when accepted): the verification's, or graph_outlier / rolled_back / superseded
   double pgo_ms = 0;
@@ -113,6 +118,7 @@ struct LoopStats {
   int queries = 0, candidates = 0, verified = 0, accepted = 0;
   int consistent_loops = 0;  ///< accepted loops the map already agreed with (no optimisation needed)
   std::map<std::string, int> rejected;  ///< by reason
+  std::map<std::string, int> direct;    ///< direct refinements of verified loops by outcome ("ok" or the failure reason)
   int pgo_runs = 0;
   double pgo_ms_total = 0, pgo_ms_max = 0;
   std::vector<double> verify_ms;        ///< per verified candidate
