@@ -19,9 +19,9 @@ FrameTracker::FrameTracker(const PinholeCamera& camera, const SystemOptions& opt
   initializer_ = std::make_unique<Initializer>(cam_, options_.init);
 }
 
-void FrameTracker::adoptReference() {
+std::optional<SE3> FrameTracker::adoptReference() {
   std::optional<ReferenceUpdate> up = handoff_.takePublished();
-  if (!up) return;
+  if (!up) return std::nullopt;
   Keyframe* old_ref = ref_ptr_;
   // The motion model is re-expressed relative to the new reference, with the poses as published
   // (consistent with each other; the live ones may be mid-BA of the next keyframe). A previous
@@ -43,6 +43,7 @@ void FrameTracker::adoptReference() {
   tracker_ = std::move(up->tracker);
   ref_ptr_ = up->kf;
   first_rmse_ = 0;
+  return T_old_new;
 }
 
 void FrameTracker::skipFrame(size_t index, int64_t t_ns) {
@@ -443,7 +444,6 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
       best = trackWithHypotheses(pyr, index, &hypothesis);
     }
   }
-  Keyframe& ref = *ref_ptr_;
   timings_.add("track", timer.elapsedMs());
   if (!best.ok) {
     ++stats_.lost;
@@ -454,7 +454,7 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
     frames_.push_back(rec);
     // Start a new segment anchored at the last good pose (unless a later frame fits the old map
     // again: relocalise()).
-    anchor_T_world_cam_ = ref.T_world_cam * T_last_ref_.inverse();
+    anchor_T_world_cam_ = ref_ptr_->T_world_cam * T_last_ref_.inverse();
     lost_segment_ = options_.relocalise_frames > 0 && tracker_ ? segment_ : -1;
     frames_since_loss_ = 0;
     ++segment_;
@@ -468,6 +468,41 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
     pending_.push_back({index, t_ns, image.clone(), exposure});
     return std::nullopt;
   }
+  const KeyframeOptions& ko = options_.keyframe;
+  const double image_wh = cam_.width + cam_.height;
+  auto decide = [&](const TrackResult& fit) {
+    const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref_ptr_->t_ns));
+    return decideKeyframe(fit, ko, image_wh, first_rmse_ > 0 ? first_rmse_ : fit.rmse, dt);
+  };
+  // Threaded mode: the previous keyframe may still be in the mapper, so this fit is against the
+  // keyframe before it and a keyframe it asks for is measured from the wrong place (see
+  // KeyframeOptions::decide_on_newest). Put off (as with a busy mapper) unless urgent or put off
+  // max_deferred_frames already; then tracking waits for the newest keyframe, tracks the frame
+  // again against it and decides again.
+  bool fit_on_newest = true, put_off = false;
+  if (!resumed && ko.decide_on_newest && handoff_.busyOrPublished()) {
+    const KeyframeDecision early = decide(best);
+    if (early.wanted && !early.urgent && deferred_ < ko.max_deferred_frames) {
+      put_off = true;
+    } else if (early.wanted) {
+      handoff_.waitIdle();
+      if (const std::optional<SE3> T_old_new = adoptReference()) {
+        TrackHypothesis h2 = TrackHypothesis::ConstantVelocity;
+        const TrackResult again = trackWithHypotheses(pyr, index, &h2);
+        if (again.ok) {
+          best = again;
+          hypothesis = h2;
+        } else {
+          // Keep the fit, re-expressed against the new reference; no keyframe from it.
+          best.T_cur_ref = best.T_cur_ref * *T_old_new;
+          best.a = 0;
+          best.b = 0;
+          fit_on_newest = false;
+        }
+      }
+    }
+  }
+  Keyframe& ref = *ref_ptr_;
   if (first_rmse_ == 0) first_rmse_ = best.rmse;
   rec.setFit(ref_ptr_->id, best, hypothesis);
   frames_.push_back(rec);
@@ -482,12 +517,16 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
 
   // Keyframe decision.
   const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
-  const KeyframeOptions& ko = options_.keyframe;
-  const KeyframeDecision kd = decideKeyframe(best, ko, cam_.width + cam_.height, first_rmse_, dt);
+  const KeyframeDecision kd = decideKeyframe(best, ko, image_wh, first_rmse_, dt);
   if (!resumed && !kd.wanted) {
     deferred_ = 0;
     return std::nullopt;
   }
+  if (!resumed && put_off) {
+    ++deferred_;
+    return std::nullopt;
+  }
+  if (!resumed && !fit_on_newest) return std::nullopt;  // no keyframe from a fit against an older reference
   spdlog::debug("keyframe wanted at frame {}: flow_t {:.1f} flow_rt {:.1f} a {:.3f} rmse {:.2f} (first {:.2f}) inliers {:.2f} of "
                 "visible {:.2f} dt {:.2f}{}", index, best.flow_t, best.flow_rt, best.a, best.rmse, first_rmse_, best.inlier_ratio,
                 best.visible_ratio, dt, kd.urgent ? " (urgent)" : "");

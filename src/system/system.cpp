@@ -1,5 +1,8 @@
 #include "dsmloop/system/system.h"
 
+#include <chrono>
+#include <thread>
+
 #include <opencv2/core.hpp>
 
 namespace dsmloop {
@@ -52,6 +55,8 @@ System::~System() {
 void System::mappingLoop() {
   while (std::optional<KeyframeHandoff::Work> work = handoff_.nextWork()) {
     for (const std::function<void()>& fn : work->idle_functions) fn();
+    if (work->job && options_.mapper_delay_ms > 0)
+      std::this_thread::sleep_for(std::chrono::microseconds(static_cast<int64_t>(options_.mapper_delay_ms * 1000)));
     if (work->job) mapper_->mapKeyframe(std::move(*work->job));
     handoff_.workDone();
   }

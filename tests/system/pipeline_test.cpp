@@ -177,6 +177,34 @@ TEST_F(Pipeline, SyntheticRoomApeUnderOnePercentOfPath) {
   std::filesystem::remove_all(out);
 }
 
+// Issue 18's timing rule: a mapper that is late (here made slow on purpose) must not leave the
+// tracker making keyframes against an older reference. Before the rule (KeyframeOptions::
+// decide_on_newest) the threaded mode made 35-50 % more keyframes than the deterministic one and
+// was less accurate on the rendered EuRoC-trajectory rooms.
+TEST_F(Pipeline, SlowMapperKeepsTheDeterministicModesKeyframesAndAccuracy) {
+  auto run = [&](bool threaded, double delay_ms, bool decide_on_newest) {
+    RunConfig cfg;
+    cfg.system.mapping_thread = threaded;
+    cfg.system.mapper_delay_ms = delay_ms;
+    cfg.system.keyframe.decide_on_newest = decide_on_newest;
+    const std::string out = tempDir(threaded ? "slow" : "det");
+    const RunSummary s = runDataset(*dataset_, cfg, out, false);
+    const double ape = apeSim3(out);
+    std::filesystem::remove_all(out);
+    EXPECT_EQ(s.lost, 0);
+    return std::make_pair(ape, s.keyframes);
+  };
+  const auto [ape_det, kf_det] = run(false, 0, true);
+  const auto [ape_slow, kf_slow] = run(true, 60, true);
+  const double len = pathLength(groundTruth());
+  std::printf("deterministic: APE %.4f m, %zu keyframes; threaded, mapper 60 ms late: APE %.4f m, %zu keyframes\n", ape_det,
+              kf_det, ape_slow, kf_slow);
+  // Measured: 74 keyframes and 0.0011 m against 76 and 0.0020 m; the older rule made 87 keyframes
+  // and 0.0031 m (the same with the mapper 40 or 100 ms late).
+  EXPECT_LE(static_cast<double>(kf_slow), 1.08 * static_cast<double>(kf_det));
+  EXPECT_LT(ape_slow, 1.25 * ape_det + 0.0001 * len);
+}
+
 TEST_F(Pipeline, DeterministicModeIsBitForBitRepeatable) {
   RunConfig cfg;
   cfg.system.mapping_thread = false;

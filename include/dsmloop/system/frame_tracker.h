@@ -73,8 +73,9 @@ class FrameTracker {
   std::optional<KeyframeJob> addFrame(size_t index, int64_t t_ns, const cv::Mat& image, double exposure_ms);
   /// A frame that could not be read (counted, not tracked).
   void skipFrame(size_t index, int64_t t_ns);
-  /// Switches tracking to the newest published reference keyframe, if there is one.
-  void adoptReference();
+  /// Switches tracking to the newest published reference keyframe, if there is one; returns
+  /// T_old_new (the new reference in the old one's frame) when it did.
+  std::optional<SE3> adoptReference();
 
   bool initialised() const { return state_ == State::Tracking; }
   const std::vector<FrameRecord>& frames() const { return frames_; }

@@ -20,6 +20,13 @@ struct KeyframeOptions {
   double urgent_score = 2.0;            ///< with a busy mapper, tracking waits for it above this score
   double urgent_inlier_ratio = 0.7;     ///< ... or when the tracking inlier share falls below this
   int max_deferred_frames = 1;          ///< ... or when the keyframe was put off this many frames already
+  /// Threaded mode: a keyframe wanted while the previous keyframe is still being mapped is
+  /// decided against that newest keyframe, not against the older reference the frame was tracked
+  /// on (which makes near copies of the newest keyframe: 35-50 % more keyframes than the
+  /// deterministic mode on the rendered EuRoC-trajectory rooms). Not urgent: asked again once the
+  /// newest keyframe is the reference; urgent: tracking waits for it, tracks the frame again
+  /// against it and decides again. false: the older rule (max_deferred_frames only).
+  bool decide_on_newest = true;
 
   template <class V>
   void visit(V& v) {
@@ -27,6 +34,7 @@ struct KeyframeOptions {
     v("rmse_growth", rmse_growth); v("min_visible_inliers", min_visible_inliers); v("max_interval_s", max_interval_s);
     v("urgent_score", urgent_score);
     v("urgent_inlier_ratio", urgent_inlier_ratio); v("max_deferred_frames", max_deferred_frames);
+    v("decide_on_newest", decide_on_newest);
   }
   void check() const {
     requireOption(flow_t_weight >= 0 && flow_rt_weight >= 0 && affine_weight >= 0, "keyframe weights", "must be >= 0");

@@ -47,6 +47,9 @@ struct SystemOptions {
   double tracker_min_explained = 0.8;
   int dormant_after = 5;            ///< release a keyframe's pyramid after this many keyframes outside every BA (0: never)
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
+  /// Threaded mode only: the mapping thread waits this long before each keyframe job (a slow
+  /// machine's or a loaded machine's mapper, for tests and timing benchmarks). 0: none.
+  double mapper_delay_ms = 0;
   bool corners = true;              ///< FAST corners in the point selection
   CornerOptions corner;             ///< (corner.cell_px is set to the selection grid)
   std::string vocabulary;           ///< BoW vocabulary file; "" = the shipped default, "none" = no place recognition
@@ -59,7 +62,7 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("tracker_min_explained", tracker_min_explained); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("corners", corners); v("corner", corner);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("tracker_min_explained", tracker_min_explained); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("mapper_delay_ms", mapper_delay_ms); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("loop", loop); v("seed", seed);
   }
   void check() const {
@@ -71,6 +74,7 @@ struct SystemOptions {
     requireOption(anchor_keyframes >= 0, "anchor_keyframes", "must be >= 0");
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
     requireOption(dormant_after >= 0, "dormant_after", "must be >= 0");
+    requireOption(mapper_delay_ms >= 0 && mapper_delay_ms <= 10000, "mapper_delay_ms", "must be in [0, 10000]");
     requireOption(backfill_frames >= 0, "backfill_frames", "must be >= 0");
     requireOption(relocalise_frames >= 0, "relocalise_frames", "must be >= 0");
     requireOption(tracker_max_rmse_growth == 0 || tracker_max_rmse_growth >= 1, "tracker_max_rmse_growth", "must be 0 (off) or >= 1");
