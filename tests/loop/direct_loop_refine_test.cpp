@@ -7,6 +7,7 @@
 #include <memory>
 
 #include "dsmloop/loop/direct_loop_refine.h"
+#include "loop_test_scene.h"
 #include "dsmloop/synth/motion.h"
 #include "dsmloop/synth/renderer.h"
 #include "dsmloop/synth/scene.h"
@@ -19,32 +20,9 @@ constexpr double kRadToDeg = 180.0 / M_PI;
 
 double rotationErrorDeg(const Sim3& a, const Sim3& b) { return so3Log(a.quat() * b.quat().conjugate()).norm() * kRadToDeg; }
 
-/// The room rendered from two poses a loop would relate (0.6 m apart, different headings).
-struct Pair {
-  synth::Scene scene;
-  std::unique_ptr<synth::SynthCamera> cam;
-  SE3 T_world_query, T_world_match;
-  synth::RenderedFrame query_frame, match_frame;
-  PinholeCamera pinhole;
-
-  Pair() {
-    synth::SceneOptions so;
-    so.name = "room";
-    so.texture_size = 512;
-    so.use_photos = false;
-    scene = synth::buildScene(so, 7);
-    synth::SynthCameraOptions co;
-    co.distortion.clear();
-    cam = std::make_unique<synth::SynthCamera>(co);
-    pinhole = cam->pinhole();
-    const synth::Renderer r(scene, *cam);
-    T_world_query = synth::poseFromYawPitchRoll(Vec3(-0.5, 0.3, 1.3), -0.04, -0.05, 0.0);
-    T_world_match = synth::poseFromYawPitchRoll(Vec3(-0.3, -0.3, 1.4), 0.08, 0.0, 0.05);
-    synth::RealismOptions real;
-    real.noise_sigma = 1.0;
-    query_frame = r.render(T_world_query, real, 1.0, 11);
-    match_frame = r.render(T_world_match, real, 1.2, 12);  // another exposure: the affine model's job
-  }
+/// The loop tests' scene, the match view at another exposure (the affine model's job).
+struct Pair : test::LoopTestScene {
+  Pair() : test::LoopTestScene(1.2) {}
 
   /// Map points as the odometry selects them (high gradient, spread out) with the rendered depth
   /// in map units of metres / s (inverse depth s / z).
@@ -62,14 +40,8 @@ struct Pair {
       }
     return s;
   }
-  /// The query map in units of metres / s_true, the match map in metres: x_match = S * x_query
-  /// with S's scale s_true.
   DirectLoopSide query(double s_true) const { return side(query_frame, pinhole, s_true); }
   DirectLoopSide match() const { return side(match_frame, pinhole, 1.0); }
-  Sim3 truth(double s_true) const {
-    const SE3 T_mq = T_world_match.inverse() * T_world_query;
-    return Sim3(T_mq.quat(), T_mq.translation(), s_true);
-  }
 };
 
 const Pair& pair() {

@@ -8,6 +8,7 @@
 #include <random>
 
 #include "../place/place_test_util.h"
+#include "loop_test_scene.h"
 #include "dsmloop/loop/sim3_verify.h"
 #include "dsmloop/synth/motion.h"
 #include "dsmloop/synth/renderer.h"
@@ -61,31 +62,8 @@ LoopView makeView(const cv::Mat& image, const PinholeCamera& cam, DepthOf depth_
 }
 
 /// The room scene rendered from two nearby poses with an ideal pinhole camera.
-struct RenderedPair {
-  synth::Scene scene;
-  std::unique_ptr<synth::SynthCamera> cam;
-  SE3 T_world_query, T_world_match;
-  cv::Mat img_query, img_match;
-  PinholeCamera pinhole;
-
-  RenderedPair() {
-    synth::SceneOptions so;
-    so.name = "room";
-    so.texture_size = 512;
-    so.use_photos = false;
-    scene = synth::buildScene(so, 7);
-    synth::SynthCameraOptions co;
-    co.distortion.clear();
-    cam = std::make_unique<synth::SynthCamera>(co);
-    pinhole = cam->pinhole();
-    const synth::Renderer r(scene, *cam);
-    T_world_query = synth::poseFromYawPitchRoll(Vec3(-0.5, 0.3, 1.3), -0.04, -0.05, 0.0);
-    T_world_match = synth::poseFromYawPitchRoll(Vec3(-0.3, -0.3, 1.4), 0.08, 0.0, 0.05);
-    synth::RealismOptions real;
-    real.noise_sigma = 1.0;
-    img_query = r.render(T_world_query, real, 1.0, 11).image;
-    img_match = r.render(T_world_match, real, 1.0, 12).image;
-  }
+struct RenderedPair : test::LoopTestScene {
+  cv::Mat img_query = query_frame.image, img_match = match_frame.image;
 
   /// Metric z-depth of the surface seen at pixel px from T_world_cam (0 when nothing is hit).
   double depthAt(const SE3& T_world_cam, const Vec2& px) const {
@@ -110,11 +88,6 @@ struct RenderedPair {
       const double z = depthAt(T_world_match, px);
       return keep && z > 0 ? 1.0 / z : 0.0;
     });
-  }
-  /// x_match = S * x_query with the query in units of metres / s_true.
-  Sim3 truth(double s_true) const {
-    const SE3 T_mq = T_world_match.inverse() * T_world_query;
-    return Sim3(T_mq.quat(), T_mq.translation(), s_true);
   }
 };
 
