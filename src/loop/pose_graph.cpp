@@ -1,120 +1,19 @@
-// Sim(3) pose graph with GNC-TLS loop edges. The only translation unit of the loop module that
-// includes ceres/ceres.h.
+// Sim(3) pose graph with GNC-TLS loop edges: input checks, the GNC schedule over the loop edges,
+// recovery, re-admission and the rollback rule. The least-squares solves are PoseGraphSolver's
+// (pose_graph_solver.h); docs/loop.md has the details and figures.
 #include "dsmloop/loop/pose_graph.h"
 
-#include <ceres/ceres.h>
-
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
-#include "dsmloop/geometry/manifolds.h"
 #include "dsmloop/util/timer.h"
+#include "pose_graph_solver.h"
 
 namespace dsmloop {
 
 namespace {
-
-/// ad(x) of sim(3) for x = [rho, omega, sigma]: the matrix of the Lie bracket, [x, y] = ad(x) y.
-Mat7 sim3ad(const Vec7& x) {
-  const Vec3 rho = x.head<3>(), w = x.segment<3>(3);
-  const double sigma = x[6];
-  Mat7 A = Mat7::Zero();
-  A.block<3, 3>(0, 0) = hat(w) + sigma * Mat3::Identity();
-  A.block<3, 3>(0, 3) = hat(rho);
-  A.block<3, 1>(0, 6) = -rho;
-  A.block<3, 3>(3, 3) = hat(w);
-  return A;
-}
-
-/// Inverse right Jacobian of Sim(3): log(exp(x) * exp(d)) = x + Jr^-1(x) d + O(d^2).
-/// Series sum_n B_n (-ad x)^n / n! = I + ad/2 + ad^2/12 - ad^4/720 + ..., truncated where the terms
-/// fall under 1e-15 (one or two terms for odometry-sized residuals). It converges while the
-/// rotation angle and |sigma| stay below 2 pi, which covers every residual worth a Gauss-Newton
-/// step; for larger ones (a wildly false loop) the Jacobian is only a direction and GNC gives that
-/// edge a zero weight anyway.
-Mat7 sim3RightJacobianInverse(const Vec7& x) {
-  const Mat7 A = sim3ad(x);
-  Mat7 J = Mat7::Identity() + 0.5 * A;
-  const double n = A.lpNorm<Eigen::Infinity>();
-  if (n < 1e-12) return J;
-  // B_{2k} / (2k)! for k = 1..7
-  static constexpr double kCoef[] = {1.0 / 12.0,       -1.0 / 720.0,         1.0 / 30240.0,
-                                     -1.0 / 1209600.0, 1.0 / 47900160.0,     -691.0 / 1307674368000.0,
-                                     1.0 / 74724249600.0};
-  const Mat7 A2 = A * A;
-  Mat7 P = A2;
-  double pn = n * n;
-  for (double c : kCoef) {
-    J += c * P;
-    pn *= n * n;
-    if (std::abs(c) * pn < 1e-15) break;
-    P = P * A2;
-  }
-  return J;
-}
-
-/// Residual sqrt(weight) * L^T * e of one edge, with the Jacobians with respect to the 8-double
-/// Sim3 parameter blocks (the tangent Jacobian times the manifold's MinusJacobian, whose product
-/// with PlusJacobian is the identity, so Ceres recovers the tangent Jacobian exactly).
-class Sim3EdgeCost final : public ceres::SizedCostFunction<7, 8, 8> {
- public:
-  Sim3EdgeCost(const Sim3& S_i_j, const Mat7& sqrt_information, const double* weight)
-      : S_i_j_(S_i_j), sqrt_information_(sqrt_information), weight_(weight) {}
-
-  bool Evaluate(double const* const* parameters, double* residuals, double** jacobians) const override {
-    const Sim3 S_world_i = sim3FromParams(parameters[0]);
-    const Sim3 S_world_j = sim3FromParams(parameters[1]);
-    if (!(S_world_i.scale() > 0.0) || !(S_world_j.scale() > 0.0)) return false;
-    const double sw = weight_ ? std::sqrt(*weight_) : 1.0;
-    const bool want_j = jacobians && (jacobians[0] || jacobians[1]);
-    Mat7 J_i, J_j;
-    const Vec7 e = poseGraphResidual(S_world_i, S_world_j, S_i_j_, want_j ? &J_i : nullptr, want_j ? &J_j : nullptr);
-    if (!e.allFinite()) return false;
-    Eigen::Map<Vec7> r(residuals);
-    r = sw * (sqrt_information_ * e);
-    if (!want_j) return true;
-    const Mat7 W = sw * sqrt_information_;
-    static const Sim3Manifold manifold;
-    for (int k = 0; k < 2; ++k) {
-      if (!jacobians[k]) continue;
-      Eigen::Matrix<double, 7, 8, Eigen::RowMajor> minus;
-      manifold.MinusJacobian(parameters[k], minus.data());
-      Eigen::Map<Eigen::Matrix<double, 7, 8, Eigen::RowMajor>> J(jacobians[k]);
-      J = W * (k == 0 ? J_i : J_j) * minus;
-    }
-    return true;
-  }
-
- private:
-  Sim3 S_i_j_;
-  Mat7 sqrt_information_;
-  const double* weight_;  ///< GNC weight of a loop edge (owned by the optimiser), null: 1
-};
-
-/// Sim3Manifold whose Plus never fails on a huge delta: Ceres evaluates Plus(x, -gradient) for
-/// its projected-gradient convergence test, and with informations of 1e4-1e6 that "step" asks for
-/// scale changes of exp(1e4), which overflow, and Ceres then ends the solve as a failure. A delta
-/// with a rotation over pi or a log-scale over 10 (x22000) is shortened to those bounds; no real LM
-/// step comes near them, so the optimisation itself is unchanged.
-class PoseGraphManifold final : public ceres::Manifold {
- public:
-  int AmbientSize() const override { return Sim3Manifold::kAmbient; }
-  int TangentSize() const override { return Sim3Manifold::kTangent; }
-  bool Plus(const double* x, const double* delta, double* x_plus_delta) const override {
-    Vec7 d = Eigen::Map<const Vec7>(delta);
-    if (!d.allFinite()) return false;
-    const double f = std::max({1.0, d.segment<3>(3).norm() / M_PI, std::abs(d[6]) / 10.0});
-    d /= f;
-    return base_.Plus(x, d.data(), x_plus_delta);
-  }
-  bool PlusJacobian(const double* x, double* jacobian) const override { return base_.PlusJacobian(x, jacobian); }
-  bool Minus(const double* y, const double* x, double* y_minus_x) const override { return base_.Minus(y, x, y_minus_x); }
-  bool MinusJacobian(const double* x, double* jacobian) const override { return base_.MinusJacobian(x, jacobian); }
-
- private:
-  Sim3Manifold base_;
-};
 
 [[noreturn]] void bad(const std::string& what) { throw std::invalid_argument("optimisePoseGraph: " + what); }
 
@@ -155,22 +54,6 @@ double tlsWeight(double r2, double barc2, double mu) {
 
 }  // namespace
 
-Vec7 poseGraphResidual(const Sim3& S_world_i, const Sim3& S_world_j, const Sim3& S_i_j, Mat7* J_i, Mat7* J_j) {
-  // E = S_i_j^-1 * S_world_i^-1 * S_world_j, e = log(E).
-  // Right perturbation of j:  E * exp(d_j)                        -> de/dd_j =  Jr^-1(e)
-  // Right perturbation of i:  S_i_j^-1 * exp(-d_i) * S_world_i^-1 * S_world_j
-  //                         = E * exp(-Ad(S_world_j^-1 * S_world_i) d_i)  -> de/dd_i = -Jr^-1(e) Ad(...)
-  const Sim3 S_i_world = S_world_i.inverse();
-  const Sim3 E = S_i_j.inverse() * S_i_world * S_world_j;
-  const Vec7 e = E.log();
-  if (J_i || J_j) {
-    const Mat7 Jr_inv = sim3RightJacobianInverse(e);
-    if (J_j) *J_j = Jr_inv;
-    if (J_i) *J_i = -Jr_inv * (S_world_j.inverse() * S_world_i).adjoint();
-  }
-  return e;
-}
-
 PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const std::vector<PoseGraphEdge>& edges,
                                   const std::vector<int>& fixed_vertices, const PoseGraphOptions& options) {
   const Timer timer;
@@ -179,10 +62,7 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
   const int n_vertices = static_cast<int>(S_world_cam.size());
   const int n_edges = static_cast<int>(edges.size());
 
-  // Parameter blocks, 8 doubles per vertex.
-  std::vector<double> params(8 * static_cast<size_t>(n_vertices));
-  for (int v = 0; v < n_vertices; ++v) toParams(S_world_cam[v], &params[8 * static_cast<size_t>(v)]);
-
+  std::vector<Sim3> poses = S_world_cam;
   std::vector<double> weight(n_edges, 1.0);
   std::vector<int> loops;
   std::vector<Mat7> sqrt_info(n_edges);
@@ -191,69 +71,43 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
     if (edges[k].kind == PoseGraphEdgeKind::Loop) loops.push_back(k);
   }
 
-  ceres::Problem::Options problem_options;
-  problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  ceres::Problem problem(problem_options);
-  PoseGraphManifold manifold;
-  for (int k = 0; k < n_edges; ++k) {
-    const PoseGraphEdge& e = edges[k];
-    auto* cost = new Sim3EdgeCost(e.S_i_j, sqrt_info[k], e.kind == PoseGraphEdgeKind::Loop ? &weight[k] : nullptr);
-    problem.AddResidualBlock(cost, nullptr, &params[8 * static_cast<size_t>(e.i)], &params[8 * static_cast<size_t>(e.j)]);
-  }
-  for (int v = 0; v < n_vertices; ++v) {
-    double* x = &params[8 * static_cast<size_t>(v)];
-    if (problem.HasParameterBlock(x)) problem.SetManifold(x, &manifold);
-  }
-  for (int f : fixed_vertices) {
-    double* x = &params[8 * static_cast<size_t>(f)];
-    if (problem.HasParameterBlock(x)) problem.SetParameterBlockConstant(x);
-  }
+  PoseGraphSolver solver(edges, sqrt_info, fixed_vertices, n_vertices);
 
   PoseGraphResult result;
-  auto chi2Of = [&](int k, const std::vector<double>& p) {
+  auto chi2Of = [&](int k, const std::vector<Sim3>& p) {
     const PoseGraphEdge& e = edges[k];
-    const Vec7 r = sqrt_info[k] * poseGraphResidual(sim3FromParams(&p[8 * static_cast<size_t>(e.i)]),
-                                                    sim3FromParams(&p[8 * static_cast<size_t>(e.j)]), e.S_i_j);
-    return r.squaredNorm();
+    return (sqrt_info[k] * poseGraphResidual(p[e.i], p[e.j], e.S_i_j)).squaredNorm();
   };
   bool solver_ok = true;
   auto solve = [&](int iterations) {
-    ceres::Solver::Options so;
-    so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-    so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-    so.num_threads = 1;
-    so.max_num_iterations = iterations;
-    so.function_tolerance = options.function_tolerance;
-    so.logging_type = ceres::SILENT;
-    so.minimizer_progress_to_stdout = false;
-    ceres::Solver::Summary summary;
-    ceres::Solve(so, &problem, &summary);
-    result.solver_iterations += static_cast<int>(summary.iterations.size()) - 1;
-    if (summary.termination_type == ceres::FAILURE || !std::isfinite(summary.final_cost)) solver_ok = false;
+    const SolveSummary s = solver.solve(&poses, weight, iterations, options.function_tolerance);
+    result.solver_iterations += s.iterations;
+    if (s.failed) solver_ok = false;
   };
 
   // The rollback rule (see PoseGraphOptions): the odometry / covisibility edges that break, and
-  // their mean chi2, at the poses p.
-  std::vector<double> input_params(8 * static_cast<size_t>(n_vertices));
-  for (int v = 0; v < n_vertices; ++v) toParams(S_world_cam[v], &input_params[8 * static_cast<size_t>(v)]);
-  std::vector<double> input_chi2(n_edges);
-  for (int k = 0; k < n_edges; ++k) input_chi2[k] = chi2Of(k, input_params);
+  // their mean chi2, from the chi2 of every edge at some poses.
   int n_known = 0;
   for (const PoseGraphEdge& e : edges) n_known += e.kind == PoseGraphEdgeKind::Loop ? 0 : 1;
-  auto odometryStats = [&](const std::vector<double>& p, int* broken) {
+  auto allChi2 = [&](const std::vector<Sim3>& p) {
+    std::vector<double> c(n_edges);
+    for (int k = 0; k < n_edges; ++k) c[k] = chi2Of(k, p);
+    return c;
+  };
+  const std::vector<double> input_chi2 = allChi2(S_world_cam);
+  auto odometryStats = [&](const std::vector<double>& chi2, int* broken) {
     double sum = 0;
     *broken = 0;
     for (int k = 0; k < n_edges; ++k) {
       if (edges[k].kind == PoseGraphEdgeKind::Loop) continue;
-      const double c = chi2Of(k, p);
-      sum += c;
-      if (c > options.odometry_chi2_max && c > input_chi2[k]) ++*broken;
+      sum += chi2[k];
+      if (chi2[k] > options.odometry_chi2_max && chi2[k] > input_chi2[k]) ++*broken;
     }
     return n_known ? sum / n_known : 0.0;
   };
-  auto odometryConsistent = [&](const std::vector<double>& p) {
+  auto odometryConsistent = [&](const std::vector<Sim3>& p) {
     int broken = 0;
-    const double mean = odometryStats(p, &broken);
+    const double mean = odometryStats(allChi2(p), &broken);
     return broken <= options.odometry_max_broken_fraction * n_known && mean <= options.odometry_max_mean_chi2;
   };
 
@@ -262,7 +116,7 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
   solve(options.initial_solver_iterations);
   std::vector<double> r2(loops.size());
   auto loopResiduals = [&] {
-    for (size_t l = 0; l < loops.size(); ++l) r2[l] = chi2Of(loops[l], params);
+    for (size_t l = 0; l < loops.size(); ++l) r2[l] = chi2Of(loops[l], poses);
   };
   std::vector<double> r2_joint;  // loop chi2 at the least-squares solution with every loop in
   if (!loops.empty() && solver_ok) {
@@ -307,14 +161,14 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
     std::vector<size_t> order(loops.size());
     for (size_t l = 0; l < order.size(); ++l) order[l] = l;
     std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return r2_joint[a] < r2_joint[b]; });
-    const std::vector<double> gnc_params = params;
+    const std::vector<Sim3> gnc_poses = poses;
     for (int attempt = 0; attempt < options.recovery_attempts && attempt < static_cast<int>(order.size()); ++attempt) {
       const int k = loops[order[attempt]];
       for (int kk : loops) weight[kk] = kk == k ? 1.0 : 0.0;
-      for (int v = 0; v < n_vertices; ++v) toParams(S_world_cam[v], &params[8 * static_cast<size_t>(v)]);
+      poses = S_world_cam;
       solve(options.final_solver_iterations);
       ++result.recovery_solves;
-      if (solver_ok && chi2Of(k, params) <= options.loop_chi2_max && odometryConsistent(params)) {
+      if (solver_ok && chi2Of(k, poses) <= options.loop_chi2_max && odometryConsistent(poses)) {
         recovered = k;
         break;
       }
@@ -322,7 +176,7 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
     }
     if (recovered < 0) {
       for (int kk : loops) weight[kk] = 0.0;
-      params = gnc_params;
+      poses = gnc_poses;
     }
   }
 
@@ -342,7 +196,7 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
   if (solver_ok && options.readmit_loops) {
     bool changed = false;
     for (int k : loops) {
-      const double c = chi2Of(k, params);
+      const double c = chi2Of(k, poses);
       const bool in = result.loop_inlier[k] ? c <= options.loop_chi2_max : c <= options.tls_chi2;
       changed = changed || in != result.loop_inlier[k];
       result.loop_inlier[k] = in;
@@ -353,17 +207,16 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
   // After the passes, an accepted loop may still fail the chi2 gate (a third solve is not worth it):
   // reject it without moving the poses again; the rollback rule then judges the result.
   for (int k : loops) {
-    if (result.loop_inlier[k] && chi2Of(k, params) > options.loop_chi2_max) result.loop_inlier[k] = false;
+    if (result.loop_inlier[k] && chi2Of(k, poses) > options.loop_chi2_max) result.loop_inlier[k] = false;
   }
   for (int k : loops) (result.loop_inlier[k] ? result.accepted_loops : result.rejected_loops) += 1;
 
   // ---- Rollback rule on the odometry / covisibility edges.
-  result.chi2.resize(n_edges);
-  for (int k = 0; k < n_edges; ++k) result.chi2[k] = chi2Of(k, params);
-  result.odometry_mean_chi2 = odometryStats(params, &result.odometry_broken);
+  result.chi2 = allChi2(poses);
+  result.odometry_mean_chi2 = odometryStats(result.chi2, &result.odometry_broken);
 
   bool finite = solver_ok;
-  for (double x : params) finite = finite && std::isfinite(x);
+  for (const Sim3& S : poses) finite = finite && S.isFinite();
   if (!finite) {
     result.rolled_back = true;
     result.reason = "the solver failed or produced non-finite poses";
@@ -386,13 +239,8 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
     result.chi2 = input_chi2;
   } else {
     result.S_world_cam.resize(n_vertices);
-    for (int v = 0; v < n_vertices; ++v) {
-      // Fixed and unconnected vertices come back bit-identical.
-      result.S_world_cam[v] = problem.HasParameterBlock(&params[8 * static_cast<size_t>(v)]) &&
-                                      !problem.IsParameterBlockConstant(&params[8 * static_cast<size_t>(v)])
-                                  ? sim3FromParams(&params[8 * static_cast<size_t>(v)])
-                                  : S_world_cam[v];
-    }
+    // Fixed and unconnected vertices come back bit-identical.
+    for (int v = 0; v < n_vertices; ++v) result.S_world_cam[v] = solver.isFree(v) ? poses[v] : S_world_cam[v];
   }
   result.time_ms = timer.elapsedMs();
   return result;

@@ -255,5 +255,63 @@ TEST(PoseGraph, ResidualJacobianMatchesNumeric) {
   }
 }
 
+TEST(PoseGraph, IsDeterministic) {
+  // Same input, bit-identical output, through GNC (false loops) and the recovery and final solves.
+  DriftGraph g(120);
+  std::vector<PoseGraphEdge> edges = g.edges;
+  edges.push_back(g.trueLoop(119, 0));
+  edges.push_back({30, 90, Sim3::exp(Vec7::Constant(0.02)), g.info, PoseGraphEdgeKind::Loop});
+  edges.push_back({10, 70, Sim3::exp(Vec7::Constant(-0.01)), g.info, PoseGraphEdgeKind::Loop});
+  const PoseGraphResult a = optimisePoseGraph(g.drifted, edges, {0});
+  const PoseGraphResult b = optimisePoseGraph(g.drifted, edges, {0});
+  EXPECT_GT(a.gnc_iterations, 0);
+  EXPECT_EQ(a.solver_iterations, b.solver_iterations);
+  EXPECT_EQ(a.gnc_iterations, b.gnc_iterations);
+  EXPECT_EQ(a.loop_inlier, b.loop_inlier);
+  EXPECT_EQ(a.chi2, b.chi2);
+  EXPECT_EQ(a.loop_weight, b.loop_weight);
+  ASSERT_EQ(a.S_world_cam.size(), b.S_world_cam.size());
+  for (size_t v = 0; v < a.S_world_cam.size(); ++v) {
+    EXPECT_EQ(a.S_world_cam[v].quat().coeffs(), b.S_world_cam[v].quat().coeffs());
+    EXPECT_EQ(a.S_world_cam[v].translation(), b.S_world_cam[v].translation());
+    EXPECT_EQ(a.S_world_cam[v].scale(), b.S_world_cam[v].scale());
+  }
+}
+
+TEST(PoseGraph, VertexHeldOnlyByRejectedLoops) {
+  // Vertex 100 has no edge but two loops that contradict each other (they put it next to vertex
+  // 50 and next to vertex 20, 16 m apart). With both rejected (weight 0) its block of the normal
+  // equations is zero, and only the Levenberg-Marquardt damping keeps the system solvable.
+  DriftGraph g(100);
+  std::vector<Sim3> poses = g.drifted;
+  poses.push_back(g.drifted[35]);
+  std::vector<PoseGraphEdge> edges = g.edges;
+  edges.push_back(g.trueLoop(99, 0));
+  edges.push_back({50, 100, Sim3::exp(Vec7::Constant(0.01)), g.info, PoseGraphEdgeKind::Loop});
+  edges.push_back({20, 100, Sim3::exp(Vec7::Constant(-0.01)), g.info, PoseGraphEdgeKind::Loop});
+  PoseGraphOptions o;
+  o.recovery_attempts = 0;  // would try each of the two alone
+  o.readmit_loops = false;
+  const PoseGraphResult r = optimisePoseGraph(poses, edges, {0}, o);
+  ASSERT_FALSE(r.rolled_back) << r.reason;
+  EXPECT_TRUE(r.loop_inlier[edges.size() - 3]);
+  EXPECT_FALSE(r.loop_inlier[edges.size() - 2]);
+  EXPECT_FALSE(r.loop_inlier[edges.size() - 1]);
+  EXPECT_TRUE(r.S_world_cam[100].isFinite());
+  const std::vector<Sim3> ring(r.S_world_cam.begin(), r.S_world_cam.begin() + 100);
+  EXPECT_LT(ape(ring, g.gt), ape(g.drifted, g.gt) / 5);
+}
+
+TEST(PoseGraph, EveryVertexFixed) {
+  DriftGraph g(20);
+  std::vector<PoseGraphEdge> edges = g.edges;
+  edges.push_back(g.trueLoop(19, 0));
+  std::vector<int> all(20);
+  for (int v = 0; v < 20; ++v) all[v] = v;
+  const PoseGraphResult r = optimisePoseGraph(g.drifted, edges, all);
+  EXPECT_EQ(r.solver_iterations, 0);
+  for (int v = 0; v < 20; ++v) EXPECT_EQ(r.S_world_cam[v].translation(), g.drifted[v].translation());
+}
+
 }  // namespace
 }  // namespace dsmloop

@@ -12,7 +12,9 @@
 // loop_chi2_max, is rejected. A correction that leaves the odometry / covisibility edges
 // inconsistent is rolled back (the input poses are returned). Details and figures: docs/loop.md.
 //
-// Ceres is confined to src/loop/pose_graph.cpp; this header is light.
+// The least-squares solves are an own Levenberg-Marquardt (src/loop/pose_graph_solver.cpp) that
+// follows Ceres' trust-region rules, over a block sparse Cholesky factorised in 7x7 blocks; this
+// header is light.
 #include <string>
 #include <vector>
 
@@ -68,7 +70,7 @@ struct PoseGraphOptions {
   /// below tls_chi2 (inliers by the TLS definition itself), one extra solve when any is.
   bool readmit_loops = true;
 
-  // ---- Inner Levenberg-Marquardt solves (Ceres, sparse normal Cholesky).
+  // ---- Inner Levenberg-Marquardt solves (sparse normal equations, block Cholesky).
   /// The first solve, with every loop weight at 1, from the input poses (big corrections).
   int initial_solver_iterations = 30;
   /// Each GNC iteration: warm-started, the weights change little between iterations, so a few
@@ -76,7 +78,8 @@ struct PoseGraphOptions {
   int gnc_solver_iterations = 5;
   /// The final solve with the accepted loop edges at weight 1 and the rejected ones removed.
   int final_solver_iterations = 30;
-  /// Relative cost decrease under which an LM solve stops (Ceres function_tolerance).
+  /// Relative cost change under which an LM solve stops (|change| <= this * cost; the rule and
+  /// value of Ceres' function_tolerance, with which the pose graph was solved before).
   double function_tolerance = 1e-7;
 
   // ---- Verification after the optimisation.

@@ -1,0 +1,334 @@
+// The pose graph's Levenberg-Marquardt solver and the residual of an edge with its Jacobians.
+#include "pose_graph_solver.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace dsmloop {
+
+namespace {
+
+/// ad(x) of sim(3) for x = [rho, omega, sigma]: the matrix of the Lie bracket, [x, y] = ad(x) y.
+Mat7 sim3ad(const Vec7& x) {
+  const Vec3 rho = x.head<3>(), w = x.segment<3>(3);
+  const double sigma = x[6];
+  Mat7 A = Mat7::Zero();
+  A.block<3, 3>(0, 0) = hat(w) + sigma * Mat3::Identity();
+  A.block<3, 3>(0, 3) = hat(rho);
+  A.block<3, 1>(0, 6) = -rho;
+  A.block<3, 3>(3, 3) = hat(w);
+  return A;
+}
+
+/// The product of two matrices of the form of ad(x) and its powers, [[X, Y, z], [0, W, 0], [0, 0, 0]]
+/// (3x3 X, Y, W, 3-vector z), which has that form again: only its nonzero blocks are computed, a
+/// third of the arithmetic of a dense 7x7 product (the Jacobian series is made of these products).
+Mat7 adFormProduct(const Mat7& A, const Mat7& B) {
+  Mat7 C = Mat7::Zero();
+  const Mat3 XA = A.block<3, 3>(0, 0), YA = A.block<3, 3>(0, 3), WA = A.block<3, 3>(3, 3);
+  C.block<3, 3>(0, 0).noalias() = XA * B.block<3, 3>(0, 0);
+  C.block<3, 3>(0, 3).noalias() = XA * B.block<3, 3>(0, 3) + YA * B.block<3, 3>(3, 3);
+  C.block<3, 1>(0, 6).noalias() = XA * B.block<3, 1>(0, 6);
+  C.block<3, 3>(3, 3).noalias() = WA * B.block<3, 3>(3, 3);
+  return C;
+}
+
+/// Inverse right Jacobian of Sim(3): log(exp(x) * exp(d)) = x + Jr^-1(x) d + O(d^2).
+/// Series sum_n B_n (-ad x)^n / n! = I + ad/2 + ad^2/12 - ad^4/720 + ..., truncated where the terms
+/// fall under 1e-15 (one or two terms for odometry-sized residuals). It converges while the
+/// rotation angle and |sigma| stay below 2 pi, which covers every residual worth a Gauss-Newton
+/// step; for larger ones (a wildly false loop) the Jacobian is only a direction and GNC gives that
+/// edge a zero weight anyway.
+Mat7 sim3RightJacobianInverse(const Vec7& x) {
+  const Mat7 A = sim3ad(x);
+  Mat7 J = Mat7::Identity() + 0.5 * A;
+  const double n = A.lpNorm<Eigen::Infinity>();
+  if (n < 1e-12) return J;
+  // B_{2k} / (2k)! for k = 1..7
+  static constexpr double kCoef[] = {1.0 / 12.0,       -1.0 / 720.0,         1.0 / 30240.0,
+                                     -1.0 / 1209600.0, 1.0 / 47900160.0,     -691.0 / 1307674368000.0,
+                                     1.0 / 74724249600.0};
+  const Mat7 A2 = adFormProduct(A, A);
+  Mat7 P = A2;
+  double pn = n * n;
+  for (double c : kCoef) {
+    J += c * P;
+    pn *= n * n;
+    if (std::abs(c) * pn < 1e-15) break;
+    P = adFormProduct(P, A2);
+  }
+  return J;
+}
+
+/// log(E), E = S_i_j^-1 * S_world_i^-1 * S_world_j: the unweighted residual of an edge, from the
+/// inverses of the measurement and of vertex i (which the solver computes once per edge and once
+/// per vertex rather than once per edge evaluation).
+Vec7 edgeError(const Sim3& S_i_world, const Sim3& S_world_j, const Sim3& S_j_i_measured) {
+  const Sim3 E = S_j_i_measured * S_i_world * S_world_j;
+  return E.log();
+}
+
+/// The two factors of an edge's Jacobians (derivation in poseGraphResidual): de/dd_j = Jr^-1(e)
+/// and de/dd_i = -Jr^-1(e) * Ad(S_world_j^-1 * S_world_i). Kept apart so that the normal
+/// equations can use them without forming de/dd_i.
+struct EdgeJacobianFactors {
+  Mat7 Jr_inv;  ///< de/dd_j
+  Mat7 Ad_j_i;  ///< Ad(S_world_j^-1 * S_world_i)
+};
+
+EdgeJacobianFactors jacobianFactors(const Vec7& e, const Sim3& S_world_i, const Sim3& S_j_world) {
+  return {sim3RightJacobianInverse(e), (S_j_world * S_world_i).adjoint()};
+}
+
+/// x * exp(delta), false when the result is not finite or has no positive scale. A delta with a
+/// rotation over pi or a log-scale over 10 (x22000) is shortened to those bounds: the gradient
+/// test moves by the whole gradient, which with informations of 1e4-1e6 asks for scale changes of
+/// exp(1e4); no Levenberg-Marquardt step comes near the bounds, so the optimisation is unchanged.
+bool retract(const Sim3& x, const Vec7& delta, Sim3* out) {
+  if (!delta.allFinite() || !(x.scale() > 0.0) || !std::isfinite(x.scale())) return false;
+  const double f = std::max({1.0, delta.segment<3>(3).norm() / M_PI, std::abs(delta[6]) / 10.0});
+  *out = x * Sim3::exp(delta / f);
+  return out->isFinite() && out->scale() > 0.0;
+}
+
+/// The coordinates the stopping tests measure in: quaternion (x, y, z, w), translation, scale.
+Eigen::Matrix<double, 8, 1> ambient(const Sim3& S) {
+  Eigen::Matrix<double, 8, 1> a;
+  a << S.quat().coeffs(), S.translation(), S.scale();
+  return a;
+}
+
+}  // namespace
+
+Vec7 poseGraphResidual(const Sim3& S_world_i, const Sim3& S_world_j, const Sim3& S_i_j, Mat7* J_i, Mat7* J_j) {
+  // E = S_i_j^-1 * S_world_i^-1 * S_world_j, e = log(E).
+  // Right perturbation of j:  E * exp(d_j)                        -> de/dd_j =  Jr^-1(e)
+  // Right perturbation of i:  S_i_j^-1 * exp(-d_i) * S_world_i^-1 * S_world_j
+  //                         = E * exp(-Ad(S_world_j^-1 * S_world_i) d_i)  -> de/dd_i = -Jr^-1(e) Ad(...)
+  const Vec7 e = edgeError(S_world_i.inverse(), S_world_j, S_i_j.inverse());
+  if (J_i || J_j) {
+    const EdgeJacobianFactors f = jacobianFactors(e, S_world_i, S_world_j.inverse());
+    if (J_j) *J_j = f.Jr_inv;
+    if (J_i) *J_i = -f.Jr_inv * f.Ad_j_i;
+  }
+  return e;
+}
+
+PoseGraphSolver::PoseGraphSolver(const std::vector<PoseGraphEdge>& edges, const std::vector<Mat7>& sqrt_information,
+                                 const std::vector<int>& fixed_vertices, int n_vertices)
+    : edges_(edges),
+      sqrt_information_(sqrt_information),
+      free_index_(freeIndices(edges, fixed_vertices, n_vertices)),
+      cholesky_(freeCount(free_index_), freePairs(edges, free_index_)) {
+  free_vertex_.resize(cholesky_.blocks());
+  for (int v = 0; v < n_vertices; ++v) {
+    if (free_index_[v] >= 0) free_vertex_[free_index_[v]] = v;
+  }
+  for (int f = 0; f < cholesky_.blocks(); ++f) diagonal_slot_.push_back(cholesky_.slot(f, f).index);
+  for (int k = 0; k < static_cast<int>(edges.size()); ++k) {
+    const int fi = free_index_[edges[k].i], fj = free_index_[edges[k].j];
+    if (fi < 0 && fj < 0) continue;  // between constant vertices: no influence on the solution
+    const BlockSparseCholesky::Slot ij = fi >= 0 && fj >= 0 ? cholesky_.slot(fi, fj) : BlockSparseCholesky::Slot{};
+    const Mat7& info = edges[k].information;
+    const bool diagonal = (info - Mat7(info.diagonal().asDiagonal())).isZero(0.0);
+    terms_.push_back({k, fi, fj, ij, edges[k].S_i_j.inverse(), diagonal});
+  }
+  H_.assign(cholesky_.matrixBlocks(), Mat7::Zero());
+}
+
+std::vector<int> PoseGraphSolver::freeIndices(const std::vector<PoseGraphEdge>& edges,
+                                              const std::vector<int>& fixed_vertices, int n_vertices) {
+  std::vector<int> index(n_vertices, -1);
+  for (const PoseGraphEdge& e : edges) index[e.i] = index[e.j] = 0;
+  for (int f : fixed_vertices) index[f] = -1;
+  int next = 0;
+  for (int& i : index) {
+    if (i == 0) i = next++;
+  }
+  return index;
+}
+
+std::vector<std::pair<int, int>> PoseGraphSolver::freePairs(const std::vector<PoseGraphEdge>& edges,
+                                                            const std::vector<int>& free_index) {
+  std::vector<std::pair<int, int>> pairs;
+  for (const PoseGraphEdge& e : edges) {
+    if (free_index[e.i] >= 0 && free_index[e.j] >= 0) pairs.emplace_back(free_index[e.i], free_index[e.j]);
+  }
+  return pairs;
+}
+
+bool PoseGraphSolver::evaluate(const std::vector<Sim3>& x, const std::vector<double>& weight, Evaluation* ev) const {
+  ev->inverse.resize(x.size());
+  for (size_t v = 0; v < x.size(); ++v) ev->inverse[v] = x[v].inverse();
+  ev->residual.resize(terms_.size());
+  double sum = 0;
+  for (size_t t = 0; t < terms_.size(); ++t) {
+    const PoseGraphEdge& e = edges_[terms_[t].edge];
+    if (!(x[e.i].scale() > 0.0) || !(x[e.j].scale() > 0.0)) return false;
+    Vec7& r = ev->residual[t];
+    r = edgeError(ev->inverse[e.i], x[e.j], terms_[t].S_j_i_measured);
+    if (!r.allFinite()) return false;  // also for a rejected loop at weight 0
+    sum += weight[terms_[t].edge] * (sqrt_information_[terms_[t].edge] * r).squaredNorm();
+  }
+  ev->cost = 0.5 * sum;
+  return std::isfinite(ev->cost);
+}
+
+bool PoseGraphSolver::linearise(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight,
+                                double* gradient_max) {
+  for (Mat7& b : H_) b.setZero();
+  g_ = Eigen::VectorXd::Zero(7 * static_cast<Eigen::Index>(cholesky_.blocks()));
+  for (size_t k = 0; k < terms_.size(); ++k) {
+    const Term& t = terms_[k];
+    const PoseGraphEdge& e = edges_[t.edge];
+    const double w = weight[t.edge];
+    if (w == 0.0) continue;  // a rejected loop: no contribution
+    const Vec7& r = ev.residual[k];
+    const EdgeJacobianFactors f = jacobianFactors(r, x[e.i], ev.inverse[e.j]);
+    // With J_j = Jr^-1 and J_i = -Jr^-1 Ad: H_jj = J_j^T W J_j, H_ij = -Ad^T H_jj, H_ii = -H_ij Ad.
+    const Mat7 WJ = t.diagonal_information ? Mat7(w * (e.information.diagonal().asDiagonal() * f.Jr_inv))
+                                           : Mat7(w * (e.information * f.Jr_inv));
+    const Mat7 H_jj = f.Jr_inv.transpose() * WJ;
+    const Mat7 H_ij = -f.Ad_j_i.transpose() * H_jj;
+    const Vec7 g_j = WJ.transpose() * r;
+    if (t.fi >= 0) {
+      H_[diagonal_slot_[t.fi]].noalias() -= H_ij * f.Ad_j_i;
+      g_.segment<7>(7 * t.fi).noalias() -= f.Ad_j_i.transpose() * g_j;
+    }
+    if (t.fj >= 0) {
+      H_[diagonal_slot_[t.fj]] += H_jj;
+      g_.segment<7>(7 * t.fj) += g_j;
+    }
+    if (t.fi >= 0 && t.fj >= 0) {
+      if (t.ij.transposed) H_[t.ij.index] += H_ij.transpose();
+      else H_[t.ij.index] += H_ij;
+    }
+  }
+  return gradientMaxNorm(x, gradient_max);
+}
+
+bool PoseGraphSolver::gradientMaxNorm(const std::vector<Sim3>& x, double* m) const {
+  *m = 0;
+  for (int f = 0; f < cholesky_.blocks(); ++f) {
+    const Sim3& xf = x[free_vertex_[f]];
+    Sim3 moved;
+    if (!retract(xf, -g_.segment<7>(7 * f), &moved)) return false;
+    *m = std::max(*m, (ambient(xf) - ambient(moved)).lpNorm<Eigen::Infinity>());
+  }
+  return std::isfinite(*m);
+}
+
+bool PoseGraphSolver::computeStep(const Eigen::VectorXd& damping, Eigen::VectorXd* delta, double* model_decrease) {
+  if (!cholesky_.factorize(H_, damping)) return false;
+  *delta = -cholesky_.solve(g_);
+  if (!delta->allFinite()) return false;
+  // cost - model cost = -(g . delta + delta^T H delta / 2), with the undamped H.
+  *model_decrease = -(g_.dot(*delta) + 0.5 * delta->dot(cholesky_.multiply(H_, *delta)));
+  return *model_decrease > 0.0;
+}
+
+bool PoseGraphSolver::retractAll(const std::vector<Sim3>& x, const Eigen::VectorXd& delta,
+                                 std::vector<Sim3>* out) const {
+  for (int f = 0; f < cholesky_.blocks(); ++f) {
+    const int v = free_vertex_[f];
+    if (!retract(x[v], delta.segment<7>(7 * f), &(*out)[v])) return false;
+  }
+  return true;
+}
+
+double PoseGraphSolver::ambientNorm(const std::vector<Sim3>& x) const {
+  double s = 0;
+  for (int v : free_vertex_) s += ambient(x[v]).squaredNorm();
+  return std::sqrt(s);
+}
+
+double PoseGraphSolver::ambientDistance(const std::vector<Sim3>& x, const std::vector<Sim3>& y) const {
+  double s = 0;
+  for (int v : free_vertex_) s += (ambient(x[v]) - ambient(y[v])).squaredNorm();
+  return std::sqrt(s);
+}
+
+SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<double>& weight, int max_iterations,
+                                    double function_tolerance) {
+  SolveSummary summary;
+  if (cholesky_.blocks() == 0) return summary;  // nothing to move
+  const TrustRegionSettings& s = settings_;
+  std::vector<Sim3>& x = x_;
+  std::vector<Sim3>& candidate = candidate_;
+  x = *poses;
+  candidate = *poses;
+  Evaluation& at_x = at_x_;
+  Evaluation& at_candidate = at_candidate_;
+  double gradient_max = 0;
+  if (!evaluate(x, weight, &at_x) || !linearise(x, at_x, weight, &gradient_max)) {
+    summary.failed = true;
+    return summary;
+  }
+  // Jacobi scaling of the columns, fixed at the start of the solve (Ceres' jacobi_scaling). The
+  // system is solved unscaled; the scaling shapes the LM diagonal through its clamp.
+  const Eigen::Index n = g_.size();
+  Eigen::VectorXd column_scale2(n), lm_diagonal(n), damping(n), delta;
+  for (int f = 0; f < cholesky_.blocks(); ++f) {
+    const Vec7 d = H_[diagonal_slot_[f]].diagonal();
+    column_scale2.segment<7>(7 * f) = (1.0 / (1.0 + d.array().sqrt())).square().matrix();
+  }
+  double radius = s.initial_radius, decrease_factor = 2.0;
+  double x_norm = -1.0;  // no parameter test before the first successful step, as in Ceres 2.1
+  bool successful = true, new_diagonal = true;
+  int invalid_steps = 0;
+  while (summary.iterations < max_iterations && !(successful && gradient_max <= s.gradient_tolerance) &&
+         radius > s.min_radius) {
+    if (new_diagonal) {
+      for (int f = 0; f < cholesky_.blocks(); ++f) lm_diagonal.segment<7>(7 * f) = H_[diagonal_slot_[f]].diagonal();
+      lm_diagonal = (lm_diagonal.cwiseProduct(column_scale2)).cwiseMax(s.min_diagonal).cwiseMin(s.max_diagonal);
+      new_diagonal = false;
+    }
+    damping = lm_diagonal.cwiseQuotient(column_scale2) / radius;
+    double model_decrease = 0;
+    if (!computeStep(damping, &delta, &model_decrease)) {
+      if (++invalid_steps >= s.max_consecutive_invalid_steps) {
+        summary.failed = true;
+        return summary;
+      }
+      radius /= decrease_factor;
+      decrease_factor *= 2.0;
+      successful = false;
+      ++summary.iterations;
+      continue;
+    }
+    invalid_steps = 0;
+    const bool moved = retractAll(x, delta, &candidate);
+    const double candidate_cost =
+        moved && evaluate(candidate, weight, &at_candidate) ? at_candidate.cost : std::numeric_limits<double>::max();
+    // Converged: the step or the cost change is negligible; the step is not taken.
+    if (moved && x_norm >= 0.0 && ambientDistance(x, candidate) <= s.parameter_tolerance * (x_norm + s.parameter_tolerance))
+      break;
+    if (std::abs(at_x.cost - candidate_cost) <= function_tolerance * at_x.cost) break;
+    const double relative_decrease = candidate_cost == std::numeric_limits<double>::max()
+                                         ? std::numeric_limits<double>::lowest()
+                                         : (at_x.cost - candidate_cost) / model_decrease;
+    if (relative_decrease > s.min_relative_decrease) {
+      if (!linearise(candidate, at_candidate, weight, &gradient_max)) {
+        summary.failed = true;
+        return summary;
+      }
+      x.swap(candidate);
+      std::swap(at_x, at_candidate);
+      x_norm = ambientNorm(x);
+      radius = std::min(s.max_radius, radius / std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * relative_decrease - 1.0, 3)));
+      decrease_factor = 2.0;
+      successful = true;
+      new_diagonal = true;
+    } else {
+      radius /= decrease_factor;
+      decrease_factor *= 2.0;
+      successful = false;
+    }
+    ++summary.iterations;
+  }
+  *poses = x;
+  return summary;
+}
+
+}  // namespace dsmloop

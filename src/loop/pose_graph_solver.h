@@ -1,0 +1,115 @@
+#pragma once
+// The weighted least-squares solver of optimisePoseGraph (internal to the loop module): an own
+// Levenberg-Marquardt on the 7-dof tangent of the vertices that follows Ceres' (the solver the pose
+// graph used before), with analytic Jacobians, normal equations assembled in 7x7 blocks into a
+// pattern fixed for the whole optimisation, and one BlockSparseCholesky whose ordering and symbolic
+// analysis serve every factorisation of every solve (the GNC iterations only change weights).
+#include <Eigen/Core>
+#include <utility>
+#include <vector>
+
+#include "dsmloop/loop/block_sparse_cholesky.h"
+#include "dsmloop/loop/pose_graph.h"
+
+namespace dsmloop {
+
+/// The trust-region settings of the Levenberg-Marquardt solves: Ceres' defaults (2.1), with which
+/// this pose graph was solved before the own solver replaced Ceres. Keeping them keeps the steps,
+/// the stopping points and so the GNC decisions that were tuned and measured with them; the
+/// solver follows Ceres' LM (Jacobi scaling, radius updates, acceptance and stopping tests).
+struct TrustRegionSettings {
+  double initial_radius = 1e4;
+  double max_radius = 1e16;
+  double min_radius = 1e-32;            ///< converged when the radius falls to it
+  double min_relative_decrease = 1e-3;  ///< a step is taken when actual / predicted decrease exceeds it
+  double min_diagonal = 1e-6;           ///< clamp of the (Jacobi-scaled) LM diagonal
+  double max_diagonal = 1e32;
+  double gradient_tolerance = 1e-10;    ///< converged when max |x - x * exp(-gradient)| falls to it
+  double parameter_tolerance = 1e-8;    ///< converged when |step| <= this * (|x| + this)
+  int max_consecutive_invalid_steps = 5;  ///< failure after that many steps without a model decrease
+};
+
+struct SolveSummary {
+  int iterations = 0;  ///< LM iterations, unsuccessful steps included, the stopping one not
+  bool failed = false;
+};
+
+/// Weighted least squares over the vertices: 0.5 * sum_k w_k |L_k^T e_k|^2 with the fixed vertices
+/// and those without edges held constant, minimised by Levenberg-Marquardt from given poses.
+/// Everything that depends only on the graph (which vertices are free, the block pattern, its
+/// ordering and symbolic factorisation) is set up once by the constructor; the weights may change
+/// between solves (GNC).
+class PoseGraphSolver {
+ public:
+  PoseGraphSolver(const std::vector<PoseGraphEdge>& edges, const std::vector<Mat7>& sqrt_information,
+                  const std::vector<int>& fixed_vertices, int n_vertices);
+
+  /// False for fixed vertices and for those without edges (which the solver never moves).
+  bool isFree(int v) const { return free_index_[v] >= 0; }
+
+  /// One solve of at most max_iterations LM iterations from *poses, edge k weighted by weight[k];
+  /// stops early when the cost changes by less than function_tolerance (relative) or by the
+  /// tolerances of TrustRegionSettings. On failure (a residual that cannot be evaluated at the
+  /// start or at an accepted point, or repeated steps without a model decrease) *poses is left as
+  /// it was.
+  SolveSummary solve(std::vector<Sim3>* poses, const std::vector<double>& weight, int max_iterations,
+                     double function_tolerance);
+
+ private:
+  struct Term {
+    int edge;
+    int fi, fj;                    ///< free indices of the edge's vertices (-1: constant)
+    BlockSparseCholesky::Slot ij;  ///< where H_ij goes (both free)
+    Sim3 S_j_i_measured;           ///< S_i_j^-1
+    bool diagonal_information;     ///< information is diagonal (as from standard deviations): cheaper products
+  };
+  /// The residuals at some poses and their cost. Kept from the evaluation of a candidate step so
+  /// that, when the step is taken, the normal equations at it need not evaluate them again.
+  struct Evaluation {
+    std::vector<Sim3> inverse;  ///< S_world_v^-1 per vertex
+    std::vector<Vec7> residual;  ///< per term
+    double cost = 0;
+  };
+
+  static std::vector<int> freeIndices(const std::vector<PoseGraphEdge>& edges, const std::vector<int>& fixed_vertices,
+                                      int n_vertices);
+  static int freeCount(const std::vector<int>& free_index) {
+    return static_cast<int>(std::count_if(free_index.begin(), free_index.end(), [](int f) { return f >= 0; }));
+  }
+  static std::vector<std::pair<int, int>> freePairs(const std::vector<PoseGraphEdge>& edges,
+                                                    const std::vector<int>& free_index);
+
+  /// The residuals and the cost at x; false when a residual cannot be evaluated (a vertex without
+  /// a positive scale, or not finite) or the cost is not finite.
+  bool evaluate(const std::vector<Sim3>& x, const std::vector<double>& weight, Evaluation* ev) const;
+  /// The gradient g_ and the normal matrix H_ = J^T W J at x (evaluated as ev), and the max norm
+  /// of the gradient test; false when that test cannot be evaluated.
+  bool linearise(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight,
+                 double* gradient_max);
+  /// max |x - x * exp(-g)| over the free vertices (ambient coordinates), false when not finite.
+  bool gradientMaxNorm(const std::vector<Sim3>& x, double* m) const;
+  /// The step solving (H + diag(damping)) delta = -g and the decrease of the quadratic model it
+  /// predicts; false (an invalid step) when the system is not positive definite, the step is not
+  /// finite or the predicted decrease is not positive.
+  bool computeStep(const Eigen::VectorXd& damping, Eigen::VectorXd* delta, double* model_decrease);
+  /// out = x with the free vertices moved by delta, false when a retraction fails.
+  bool retractAll(const std::vector<Sim3>& x, const Eigen::VectorXd& delta, std::vector<Sim3>* out) const;
+  double ambientNorm(const std::vector<Sim3>& x) const;
+  double ambientDistance(const std::vector<Sim3>& x, const std::vector<Sim3>& y) const;
+
+  const std::vector<PoseGraphEdge>& edges_;
+  const std::vector<Mat7>& sqrt_information_;
+  std::vector<int> free_index_;   ///< per vertex: its index among the free vertices, or -1
+  std::vector<int> free_vertex_;  ///< per free index: the vertex
+  BlockSparseCholesky cholesky_;
+  std::vector<int> diagonal_slot_;  ///< per free index: where its diagonal block of H goes
+  std::vector<Term> terms_;         ///< the edges touching a free vertex
+  std::vector<Mat7> H_;             ///< normal matrix, in cholesky_'s layout
+  Eigen::VectorXd g_;               ///< gradient J^T W r
+  TrustRegionSettings settings_;
+  // Work space of solve(), kept across the solves of one optimisation (they are many under GNC).
+  std::vector<Sim3> x_, candidate_;
+  Evaluation at_x_, at_candidate_;
+};
+
+}  // namespace dsmloop
