@@ -162,17 +162,37 @@ bool PoseGraphSolver::evaluate(const std::vector<Sim3>& x, const std::vector<dou
   ev->inverse.resize(x.size());
   for (size_t v = 0; v < x.size(); ++v) ev->inverse[v] = x[v].inverse();
   ev->residual.resize(terms_.size());
-  double sum = 0;
+  ev->chi2.resize(terms_.size());
   for (size_t t = 0; t < terms_.size(); ++t) {
     const PoseGraphEdge& e = edges_[terms_[t].edge];
     if (!(x[e.i].scale() > 0.0) || !(x[e.j].scale() > 0.0)) return false;
     Vec7& r = ev->residual[t];
     r = edgeError(ev->inverse[e.i], x[e.j], terms_[t].S_j_i_measured);
     if (!r.allFinite()) return false;  // also for a rejected loop at weight 0
-    sum += weight[terms_[t].edge] * (sqrt_information_[terms_[t].edge] * r).squaredNorm();
+    ev->chi2[t] = (sqrt_information_[terms_[t].edge] * r).squaredNorm();
   }
+  return reweigh(weight, ev);
+}
+
+bool PoseGraphSolver::reweigh(const std::vector<double>& weight, Evaluation* ev) const {
+  double sum = 0;
+  for (size_t t = 0; t < terms_.size(); ++t) sum += weight[terms_[t].edge] * ev->chi2[t];
   ev->cost = 0.5 * sum;
   return std::isfinite(ev->cost);
+}
+
+bool PoseGraphSolver::reuseLastSolve(const std::vector<Sim3>& poses, const std::vector<double>& weight,
+                                     double* gradient_max) {
+  if (!last_solve_valid_) return false;
+  for (size_t v = 0; v < poses.size(); ++v) {
+    const Sim3 &a = poses[v], &b = x_[v];
+    if (a.quat().coeffs() != b.quat().coeffs() || a.translation() != b.translation() || a.scale() != b.scale())
+      return false;
+  }
+  if (!reweigh(weight, &at_x_)) return false;
+  if (weight != last_weight_ && !linearise(x_, at_x_, weight, &gradient_max_)) return false;
+  *gradient_max = gradient_max_;
+  return true;
 }
 
 bool PoseGraphSolver::linearise(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight,
@@ -256,15 +276,19 @@ SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<
   const TrustRegionSettings& s = settings_;
   std::vector<Sim3>& x = x_;
   std::vector<Sim3>& candidate = candidate_;
-  x = *poses;
-  candidate = *poses;
   Evaluation& at_x = at_x_;
   Evaluation& at_candidate = at_candidate_;
   double gradient_max = 0;
-  if (!evaluate(x, weight, &at_x) || !linearise(x, at_x, weight, &gradient_max)) {
-    summary.failed = true;
-    return summary;
+  if (!reuseLastSolve(*poses, weight, &gradient_max)) {
+    last_solve_valid_ = false;
+    x = *poses;
+    if (!evaluate(x, weight, &at_x) || !linearise(x, at_x, weight, &gradient_max)) {
+      summary.failed = true;
+      return summary;
+    }
   }
+  last_solve_valid_ = false;  // until this solve has ended without failure
+  candidate = x;
   // Jacobi scaling of the columns, fixed at the start of the solve (Ceres' jacobi_scaling). The
   // system is solved unscaled; the scaling shapes the LM diagonal through its clamp.
   const Eigen::Index n = g_.size();
@@ -328,6 +352,9 @@ SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<
     ++summary.iterations;
   }
   *poses = x;
+  last_solve_valid_ = true;
+  last_weight_ = weight;
+  gradient_max_ = gradient_max;
   return summary;
 }
 

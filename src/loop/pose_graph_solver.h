@@ -66,8 +66,9 @@ class PoseGraphSolver {
   /// The residuals at some poses and their cost. Kept from the evaluation of a candidate step so
   /// that, when the step is taken, the normal equations at it need not evaluate them again.
   struct Evaluation {
-    std::vector<Sim3> inverse;  ///< S_world_v^-1 per vertex
+    std::vector<Sim3> inverse;   ///< S_world_v^-1 per vertex
     std::vector<Vec7> residual;  ///< per term
+    std::vector<double> chi2;    ///< per term, |L^T e|^2
     double cost = 0;
   };
 
@@ -82,6 +83,12 @@ class PoseGraphSolver {
   /// The residuals and the cost at x; false when a residual cannot be evaluated (a vertex without
   /// a positive scale, or not finite) or the cost is not finite.
   bool evaluate(const std::vector<Sim3>& x, const std::vector<double>& weight, Evaluation* ev) const;
+  /// ev->cost from its chi2 with other weights (the sum evaluate() forms, so bit-identical to it).
+  bool reweigh(const std::vector<double>& weight, Evaluation* ev) const;
+  /// The evaluation and, when the weights are also the same, the linearisation at the start of a
+  /// solve from what the previous solve ended with, when it ended at these poses: successive
+  /// GNC solves and the final solve start where the previous one stopped. False: compute them.
+  bool reuseLastSolve(const std::vector<Sim3>& poses, const std::vector<double>& weight, double* gradient_max);
   /// The gradient g_ and the normal matrix H_ = J^T W J at x (evaluated as ev), and the max norm
   /// of the gradient test; false when that test cannot be evaluated.
   bool linearise(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight,
@@ -108,8 +115,13 @@ class PoseGraphSolver {
   Eigen::VectorXd g_;               ///< gradient J^T W r
   TrustRegionSettings settings_;
   // Work space of solve(), kept across the solves of one optimisation (they are many under GNC).
+  // After a solve that did not fail, x_ holds the poses it returned, at_x_ their evaluation, and
+  // H_, g_, gradient_max_ their linearisation with the weights last_weight_.
   std::vector<Sim3> x_, candidate_;
   Evaluation at_x_, at_candidate_;
+  bool last_solve_valid_ = false;
+  std::vector<double> last_weight_;
+  double gradient_max_ = 0;
 };
 
 }  // namespace dsmloop
