@@ -9,30 +9,29 @@ namespace dsmloop {
 
 namespace {
 
-/// ad(x) of sim(3) for x = [rho, omega, sigma]: the matrix of the Lie bracket, [x, y] = ad(x) y.
-Mat7 sim3ad(const Vec7& x) {
-  const Vec3 rho = x.head<3>(), w = x.segment<3>(3);
-  const double sigma = x[6];
-  Mat7 A = Mat7::Zero();
-  A.block<3, 3>(0, 0) = hat(w) + sigma * Mat3::Identity();
-  A.block<3, 3>(0, 3) = hat(rho);
-  A.block<3, 1>(0, 6) = -rho;
-  A.block<3, 3>(3, 3) = hat(w);
-  return A;
-}
+/// A matrix of the form of ad(x) of sim(3) and of its powers, [[X, Y, z], [0, W, 0], [0, 0, 0]],
+/// kept as its nonzero blocks (3x3 X, Y, W and the 3-vector z). Sums and products keep the form,
+/// so the Jacobian series below runs on the blocks: a third of the arithmetic of 7x7 products.
+struct AdForm {
+  Mat3 X, Y, W;
+  Vec3 z;
 
-/// The product of two matrices of the form of ad(x) and its powers, [[X, Y, z], [0, W, 0], [0, 0, 0]]
-/// (3x3 X, Y, W, 3-vector z), which has that form again: only its nonzero blocks are computed, a
-/// third of the arithmetic of a dense 7x7 product (the Jacobian series is made of these products).
-Mat7 adFormProduct(const Mat7& A, const Mat7& B) {
-  Mat7 C = Mat7::Zero();
-  const Mat3 XA = A.block<3, 3>(0, 0), YA = A.block<3, 3>(0, 3), WA = A.block<3, 3>(3, 3);
-  C.block<3, 3>(0, 0).noalias() = XA * B.block<3, 3>(0, 0);
-  C.block<3, 3>(0, 3).noalias() = XA * B.block<3, 3>(0, 3) + YA * B.block<3, 3>(3, 3);
-  C.block<3, 1>(0, 6).noalias() = XA * B.block<3, 1>(0, 6);
-  C.block<3, 3>(3, 3).noalias() = WA * B.block<3, 3>(3, 3);
-  return C;
-}
+  /// ad(x) for x = [rho, omega, sigma]: the matrix of the Lie bracket, [x, y] = ad(x) y.
+  static AdForm ad(const Vec7& x) {
+    const Vec3 rho = x.head<3>(), w = x.segment<3>(3);
+    return {hat(w) + x[6] * Mat3::Identity(), hat(rho), hat(w), -rho};
+  }
+  AdForm operator*(const AdForm& b) const { return {X * b.X, X * b.Y + Y * b.W, W * b.W, X * b.z}; }
+  void addScaled(double c, const AdForm& b) {
+    X += c * b.X;
+    Y += c * b.Y;
+    W += c * b.W;
+    z += c * b.z;
+  }
+  double maxAbs() const {
+    return std::max({X.cwiseAbs().maxCoeff(), Y.cwiseAbs().maxCoeff(), W.cwiseAbs().maxCoeff(), z.cwiseAbs().maxCoeff()});
+  }
+};
 
 /// Inverse right Jacobian of Sim(3): log(exp(x) * exp(d)) = x + Jr^-1(x) d + O(d^2).
 /// Series sum_n B_n (-ad x)^n / n! = I + ad/2 + ad^2/12 - ad^4/720 + ..., truncated where the terms
@@ -41,24 +40,32 @@ Mat7 adFormProduct(const Mat7& A, const Mat7& B) {
 /// step; for larger ones (a wildly false loop) the Jacobian is only a direction and GNC gives that
 /// edge a zero weight anyway.
 Mat7 sim3RightJacobianInverse(const Vec7& x) {
-  const Mat7 A = sim3ad(x);
-  Mat7 J = Mat7::Identity() + 0.5 * A;
-  const double n = A.lpNorm<Eigen::Infinity>();
-  if (n < 1e-12) return J;
-  // B_{2k} / (2k)! for k = 1..7
-  static constexpr double kCoef[] = {1.0 / 12.0,       -1.0 / 720.0,         1.0 / 30240.0,
-                                     -1.0 / 1209600.0, 1.0 / 47900160.0,     -691.0 / 1307674368000.0,
-                                     1.0 / 74724249600.0};
-  const Mat7 A2 = adFormProduct(A, A);
-  Mat7 P = A2;
-  double pn = n * n;
-  for (double c : kCoef) {
-    J += c * P;
-    pn *= n * n;
-    if (std::abs(c) * pn < 1e-15) break;
-    P = adFormProduct(P, A2);
+  const AdForm A = AdForm::ad(x);
+  // J = I + A/2 + sum_k c_k A^2k in A's form, the identity's last diagonal entry aside.
+  AdForm J{Mat3::Identity() + 0.5 * A.X, 0.5 * A.Y, Mat3::Identity() + 0.5 * A.W, 0.5 * A.z};
+  const double n = A.maxAbs();
+  if (n >= 1e-12) {
+    // B_{2k} / (2k)! for k = 1..7
+    static constexpr double kCoef[] = {1.0 / 12.0,       -1.0 / 720.0,         1.0 / 30240.0,
+                                       -1.0 / 1209600.0, 1.0 / 47900160.0,     -691.0 / 1307674368000.0,
+                                       1.0 / 74724249600.0};
+    const AdForm A2 = A * A;
+    AdForm P = A2;
+    double pn = n * n;
+    for (double c : kCoef) {
+      J.addScaled(c, P);
+      pn *= n * n;
+      if (std::abs(c) * pn < 1e-15) break;
+      P = P * A2;
+    }
   }
-  return J;
+  Mat7 M = Mat7::Zero();
+  M.block<3, 3>(0, 0) = J.X;
+  M.block<3, 3>(0, 3) = J.Y;
+  M.block<3, 1>(0, 6) = J.z;
+  M.block<3, 3>(3, 3) = J.W;
+  M(6, 6) = 1.0;
+  return M;
 }
 
 /// log(E), E = S_i_j^-1 * S_world_i^-1 * S_world_j: the unweighted residual of an edge, from the
