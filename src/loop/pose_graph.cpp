@@ -65,18 +65,17 @@ PoseGraphResult optimisePoseGraph(const std::vector<Sim3>& S_world_cam, const st
   std::vector<Sim3> poses = S_world_cam;
   std::vector<double> weight(n_edges, 1.0);
   std::vector<int> loops;
-  std::vector<Mat7> sqrt_info(n_edges);
   for (int k = 0; k < n_edges; ++k) {
-    sqrt_info[k] = Eigen::LLT<Mat7>(edges[k].information).matrixL().transpose();  // L^T: (L^T)^T L^T = info
     if (edges[k].kind == PoseGraphEdgeKind::Loop) loops.push_back(k);
   }
+  const EdgeWhitening whitening(edges);
 
-  PoseGraphSolver solver(edges, sqrt_info, fixed_vertices, n_vertices);
+  PoseGraphSolver solver(edges, whitening, fixed_vertices, n_vertices);
 
   PoseGraphResult result;
   auto chi2Of = [&](int k, const std::vector<Sim3>& p) {
     const PoseGraphEdge& e = edges[k];
-    return (sqrt_info[k] * poseGraphResidual(p[e.i], p[e.j], e.S_i_j)).squaredNorm();
+    return whitening.chi2(k, poseGraphResidual(p[e.i], p[e.j], e.S_i_j));
   };
   bool solver_ok = true;
   auto solve = [&](int iterations) {

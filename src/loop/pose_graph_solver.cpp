@@ -1,6 +1,7 @@
 // The pose graph's Levenberg-Marquardt solver and the residual of an edge with its Jacobians.
 #include "pose_graph_solver.h"
 
+#include <Eigen/Cholesky>
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -122,10 +123,24 @@ Vec7 poseGraphResidual(const Sim3& S_world_i, const Sim3& S_world_j, const Sim3&
   return e;
 }
 
-PoseGraphSolver::PoseGraphSolver(const std::vector<PoseGraphEdge>& edges, const std::vector<Mat7>& sqrt_information,
+EdgeWhitening::EdgeWhitening(const std::vector<PoseGraphEdge>& edges)
+    : diagonal_(edges.size(), Vec7::Zero()), full_index_(edges.size(), -1) {
+  for (size_t k = 0; k < edges.size(); ++k) {
+    const Mat7& info = edges[k].information;
+    const Mat7 sqrt_info = Eigen::LLT<Mat7>(info).matrixL().transpose();  // L^T: (L^T)^T L^T = info
+    if (info == Mat7(info.diagonal().asDiagonal())) {
+      diagonal_[k] = sqrt_info.diagonal();
+    } else {
+      full_index_[k] = static_cast<int>(full_.size());
+      full_.push_back(sqrt_info);
+    }
+  }
+}
+
+PoseGraphSolver::PoseGraphSolver(const std::vector<PoseGraphEdge>& edges, const EdgeWhitening& whitening,
                                  const std::vector<int>& fixed_vertices, int n_vertices)
     : edges_(edges),
-      sqrt_information_(sqrt_information),
+      whitening_(whitening),
       free_index_(freeIndices(edges, fixed_vertices, n_vertices)),
       cholesky_(freeCount(free_index_), freePairs(edges, free_index_)) {
   free_vertex_.resize(cholesky_.blocks());
@@ -137,9 +152,7 @@ PoseGraphSolver::PoseGraphSolver(const std::vector<PoseGraphEdge>& edges, const 
     const int fi = free_index_[edges[k].i], fj = free_index_[edges[k].j];
     if (fi < 0 && fj < 0) continue;  // between constant vertices: no influence on the solution
     const BlockSparseCholesky::Slot ij = fi >= 0 && fj >= 0 ? cholesky_.slot(fi, fj) : BlockSparseCholesky::Slot{};
-    const Mat7& info = edges[k].information;
-    const bool diagonal = (info - Mat7(info.diagonal().asDiagonal())).isZero(0.0);
-    terms_.push_back({k, fi, fj, ij, edges[k].S_i_j.inverse(), diagonal});
+    terms_.push_back({k, fi, fj, ij, edges[k].S_i_j.inverse()});
   }
   H_.assign(cholesky_.matrixBlocks(), Mat7::Zero());
 }
@@ -176,7 +189,7 @@ bool PoseGraphSolver::evaluate(const std::vector<Sim3>& x, const std::vector<dou
     Vec7& r = ev->residual[t];
     r = edgeError(ev->inverse[e.i], x[e.j], terms_[t].S_j_i_measured);
     if (!r.allFinite()) return false;  // also for a rejected loop at weight 0
-    ev->chi2[t] = (sqrt_information_[terms_[t].edge] * r).squaredNorm();
+    ev->chi2[t] = whitening_.chi2(terms_[t].edge, r);
   }
   return reweigh(weight, ev);
 }
@@ -189,7 +202,7 @@ bool PoseGraphSolver::reweigh(const std::vector<double>& weight, Evaluation* ev)
 }
 
 bool PoseGraphSolver::reuseLastSolve(const std::vector<Sim3>& poses, const std::vector<double>& weight,
-                                     double* gradient_max) {
+                                     bool* gradient_converged) {
   if (!last_solve_valid_) return false;
   for (size_t v = 0; v < poses.size(); ++v) {
     const Sim3 &a = poses[v], &b = x_[v];
@@ -197,13 +210,13 @@ bool PoseGraphSolver::reuseLastSolve(const std::vector<Sim3>& poses, const std::
       return false;
   }
   if (!reweigh(weight, &at_x_)) return false;
-  if (weight != last_weight_ && !linearise(x_, at_x_, weight, &gradient_max_)) return false;
-  *gradient_max = gradient_max_;
+  if (weight != last_weight_ && !linearise(x_, at_x_, weight, &gradient_converged_)) return false;
+  *gradient_converged = gradient_converged_;
   return true;
 }
 
 bool PoseGraphSolver::linearise(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight,
-                                double* gradient_max) {
+                                bool* gradient_converged) {
   for (Mat7& b : H_) b.setZero();
   g_ = Eigen::VectorXd::Zero(7 * static_cast<Eigen::Index>(cholesky_.blocks()));
   for (size_t k = 0; k < terms_.size(); ++k) {
@@ -214,7 +227,7 @@ bool PoseGraphSolver::linearise(const std::vector<Sim3>& x, const Evaluation& ev
     const Vec7& r = ev.residual[k];
     const EdgeJacobianFactors f = jacobianFactors(r, x[e.i], ev.inverse[e.j]);
     // With J_j = Jr^-1 and J_i = -Jr^-1 Ad: H_jj = J_j^T W J_j, H_ij = -Ad^T H_jj, H_ii = -H_ij Ad.
-    const Mat7 WJ = t.diagonal_information ? Mat7(w * (e.information.diagonal().asDiagonal() * f.Jr_inv))
+    const Mat7 WJ = whitening_.isDiagonal(t.edge) ? Mat7(w * (e.information.diagonal().asDiagonal() * f.Jr_inv))
                                            : Mat7(w * (e.information * f.Jr_inv));
     const Mat7 H_jj = f.Jr_inv.transpose() * WJ;
     const Mat7 H_ij = -f.Ad_j_i.transpose() * H_jj;
@@ -232,18 +245,21 @@ bool PoseGraphSolver::linearise(const std::vector<Sim3>& x, const Evaluation& ev
       else H_[t.ij.index] += H_ij;
     }
   }
-  return gradientMaxNorm(x, gradient_max);
+  return gradientTest(x, gradient_converged);
 }
 
-bool PoseGraphSolver::gradientMaxNorm(const std::vector<Sim3>& x, double* m) const {
-  *m = 0;
+bool PoseGraphSolver::gradientTest(const std::vector<Sim3>& x, bool* converged) const {
+  if (!g_.allFinite()) return false;
+  *converged = false;
   for (int f = 0; f < cholesky_.blocks(); ++f) {
     const Sim3& xf = x[free_vertex_[f]];
     Sim3 moved;
     if (!retract(xf, -g_.segment<7>(7 * f), &moved)) return false;
-    *m = std::max(*m, (ambient(xf) - ambient(moved)).lpNorm<Eigen::Infinity>());
+    // One vertex over the tolerance decides the test: the others need not be moved.
+    if ((ambient(xf) - ambient(moved)).lpNorm<Eigen::Infinity>() > settings_.gradient_tolerance) return true;
   }
-  return std::isfinite(*m);
+  *converged = true;
+  return true;
 }
 
 bool PoseGraphSolver::computeStep(const Eigen::VectorXd& damping, Eigen::VectorXd* delta, double* model_decrease) {
@@ -285,11 +301,11 @@ SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<
   std::vector<Sim3>& candidate = candidate_;
   Evaluation& at_x = at_x_;
   Evaluation& at_candidate = at_candidate_;
-  double gradient_max = 0;
-  if (!reuseLastSolve(*poses, weight, &gradient_max)) {
+  bool gradient_converged = false;
+  if (!reuseLastSolve(*poses, weight, &gradient_converged)) {
     last_solve_valid_ = false;
     x = *poses;
-    if (!evaluate(x, weight, &at_x) || !linearise(x, at_x, weight, &gradient_max)) {
+    if (!evaluate(x, weight, &at_x) || !linearise(x, at_x, weight, &gradient_converged)) {
       summary.failed = true;
       return summary;
     }
@@ -308,7 +324,7 @@ SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<
   double x_norm = -1.0;  // no parameter test before the first successful step, as in Ceres 2.1
   bool successful = true, new_diagonal = true;
   int invalid_steps = 0;
-  while (summary.iterations < max_iterations && !(successful && gradient_max <= s.gradient_tolerance) &&
+  while (summary.iterations < max_iterations && !(successful && gradient_converged) &&
          radius > s.min_radius) {
     if (new_diagonal) {
       for (int f = 0; f < cholesky_.blocks(); ++f) lm_diagonal.segment<7>(7 * f) = H_[diagonal_slot_[f]].diagonal();
@@ -340,7 +356,7 @@ SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<
                                          ? std::numeric_limits<double>::lowest()
                                          : (at_x.cost - candidate_cost) / model_decrease;
     if (relative_decrease > s.min_relative_decrease) {
-      if (!linearise(candidate, at_candidate, weight, &gradient_max)) {
+      if (!linearise(candidate, at_candidate, weight, &gradient_converged)) {
         summary.failed = true;
         return summary;
       }
@@ -361,7 +377,7 @@ SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<
   *poses = x;
   last_solve_valid_ = true;
   last_weight_ = weight;
-  gradient_max_ = gradient_max;
+  gradient_converged_ = gradient_converged;
   return summary;
 }
 

@@ -29,6 +29,25 @@ struct TrustRegionSettings {
   int max_consecutive_invalid_steps = 5;  ///< failure after that many steps without a model decrease
 };
 
+/// The square roots L^T of the edges' informations (information = L L^T) and the chi2 they give,
+/// |L^T e|^2. A diagonal information (as from standard deviations: the loop closer's and the
+/// benchmark's) keeps only its diagonal: the same products without the zeros, so the same numbers,
+/// at 7 values instead of 49 per edge.
+class EdgeWhitening {
+ public:
+  explicit EdgeWhitening(const std::vector<PoseGraphEdge>& edges);
+  double chi2(int edge, const Vec7& e) const {
+    const int f = full_index_[edge];
+    return f < 0 ? diagonal_[edge].cwiseProduct(e).squaredNorm() : (full_[f] * e).squaredNorm();
+  }
+  bool isDiagonal(int edge) const { return full_index_[edge] < 0; }
+
+ private:
+  std::vector<Vec7> diagonal_;   ///< per edge: the diagonal of L^T (when the information is diagonal)
+  std::vector<int> full_index_;  ///< per edge: its L^T in full_, -1 when diagonal
+  std::vector<Mat7> full_;
+};
+
 struct SolveSummary {
   int iterations = 0;  ///< LM iterations, unsuccessful steps included, the stopping one not
   bool failed = false;
@@ -41,7 +60,7 @@ struct SolveSummary {
 /// between solves (GNC).
 class PoseGraphSolver {
  public:
-  PoseGraphSolver(const std::vector<PoseGraphEdge>& edges, const std::vector<Mat7>& sqrt_information,
+  PoseGraphSolver(const std::vector<PoseGraphEdge>& edges, const EdgeWhitening& whitening,
                   const std::vector<int>& fixed_vertices, int n_vertices);
 
   /// False for fixed vertices and for those without edges (which the solver never moves).
@@ -61,7 +80,6 @@ class PoseGraphSolver {
     int fi, fj;                    ///< free indices of the edge's vertices (-1: constant)
     BlockSparseCholesky::Slot ij;  ///< where H_ij goes (both free)
     Sim3 S_j_i_measured;           ///< S_i_j^-1
-    bool diagonal_information;     ///< information is diagonal (as from standard deviations): cheaper products
   };
   /// The residuals at some poses and their cost. Kept from the evaluation of a candidate step so
   /// that, when the step is taken, the normal equations at it need not evaluate them again.
@@ -88,13 +106,16 @@ class PoseGraphSolver {
   /// The evaluation and, when the weights are also the same, the linearisation at the start of a
   /// solve from what the previous solve ended with, when it ended at these poses: successive
   /// GNC solves and the final solve start where the previous one stopped. False: compute them.
-  bool reuseLastSolve(const std::vector<Sim3>& poses, const std::vector<double>& weight, double* gradient_max);
-  /// The gradient g_ and the normal matrix H_ = J^T W J at x (evaluated as ev), and the max norm
-  /// of the gradient test; false when that test cannot be evaluated.
+  bool reuseLastSolve(const std::vector<Sim3>& poses, const std::vector<double>& weight, bool* gradient_converged);
+  /// The gradient g_ and the normal matrix H_ = J^T W J at x (evaluated as ev), and the gradient
+  /// test's verdict; false when that test cannot be evaluated.
   bool linearise(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight,
-                 double* gradient_max);
-  /// max |x - x * exp(-g)| over the free vertices (ambient coordinates), false when not finite.
-  bool gradientMaxNorm(const std::vector<Sim3>& x, double* m) const;
+                 bool* gradient_converged);
+  /// Ceres' gradient test: converged when max |x - x * exp(-g)| over the free vertices (ambient
+  /// coordinates) is at most gradient_tolerance. False (a failure, as in Ceres) when g is not
+  /// finite or a retraction fails; the vertices after the first one over the tolerance are not
+  /// moved, the verdict being known (so an overflow there goes unseen, where Ceres would fail).
+  bool gradientTest(const std::vector<Sim3>& x, bool* converged) const;
   /// The step solving (H + diag(damping)) delta = -g and the decrease of the quadratic model it
   /// predicts; false (an invalid step) when the system is not positive definite, the step is not
   /// finite or the predicted decrease is not positive.
@@ -105,7 +126,7 @@ class PoseGraphSolver {
   double ambientDistance(const std::vector<Sim3>& x, const std::vector<Sim3>& y) const;
 
   const std::vector<PoseGraphEdge>& edges_;
-  const std::vector<Mat7>& sqrt_information_;
+  const EdgeWhitening& whitening_;
   std::vector<int> free_index_;   ///< per vertex: its index among the free vertices, or -1
   std::vector<int> free_vertex_;  ///< per free index: the vertex
   BlockSparseCholesky cholesky_;
@@ -116,12 +137,12 @@ class PoseGraphSolver {
   TrustRegionSettings settings_;
   // Work space of solve(), kept across the solves of one optimisation (they are many under GNC).
   // After a solve that did not fail, x_ holds the poses it returned, at_x_ their evaluation, and
-  // H_, g_, gradient_max_ their linearisation with the weights last_weight_.
+  // H_, g_, gradient_converged_ their linearisation with the weights last_weight_.
   std::vector<Sim3> x_, candidate_;
   Evaluation at_x_, at_candidate_;
   bool last_solve_valid_ = false;
   std::vector<double> last_weight_;
-  double gradient_max_ = 0;
+  bool gradient_converged_ = false;
 };
 
 }  // namespace dsmloop

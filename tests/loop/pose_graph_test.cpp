@@ -313,5 +313,28 @@ TEST(PoseGraph, EveryVertexFixed) {
   for (int v = 0; v < 20; ++v) EXPECT_EQ(r.S_world_cam[v].translation(), g.drifted[v].translation());
 }
 
+TEST(PoseGraph, FullInformationsAreUsedWhole) {
+  // Informations with off-diagonal terms (translation-rotation coupling): the drift is still
+  // removed, and the reported chi2 are e^T * information * e of the returned poses.
+  DriftGraph g(200);
+  std::vector<PoseGraphEdge> edges = g.edges;
+  edges.push_back(g.trueLoop(199, 0));
+  for (PoseGraphEdge& e : edges) {
+    for (int k = 0; k < 3; ++k) {
+      const double c = 0.3 * std::sqrt(e.information(k, k) * e.information(k + 3, k + 3));
+      e.information(k, k + 3) = e.information(k + 3, k) = c;
+    }
+  }
+  const PoseGraphResult r = optimisePoseGraph(g.drifted, edges, {0});
+  ASSERT_FALSE(r.rolled_back) << r.reason;
+  EXPECT_TRUE(r.loop_inlier.back());
+  EXPECT_LT(ape(r.S_world_cam, g.gt), ape(g.drifted, g.gt) / 10.0);
+  for (size_t k = 0; k < edges.size(); ++k) {
+    const Vec7 e = poseGraphResidual(r.S_world_cam[edges[k].i], r.S_world_cam[edges[k].j], edges[k].S_i_j);
+    const double chi2 = e.dot(edges[k].information * e);
+    EXPECT_NEAR(r.chi2[k], chi2, 1e-9 * (1.0 + chi2));
+  }
+}
+
 }  // namespace
 }  // namespace dsmloop
