@@ -99,17 +99,12 @@ BlockSparseCholesky::BlockSparseCholesky(int n_blocks, const std::vector<std::pa
   }
   col_start_[n_blocks] = static_cast<int>(row_.size());
 
-  // The matrix keeps its own blocks only (no fill-in), in the factor's order.
-  matrix_slot_.assign(row_.size(), -1);
-  for (int k = 0; k < n_blocks; ++k) matrix_slot_[col_start_[k]] = 0;
+  values_.assign(row_.size(), Mat7::Zero());
+  given_.assign(row_.size(), false);
+  for (int k = 0; k < n_blocks; ++k) given_[col_start_[k]] = true;
   for (int i = 0; i < n_blocks; ++i) {
-    for (int k : lower_neighbours[i]) matrix_slot_[factorIndex(i, k)] = 0;
+    for (int k : lower_neighbours[i]) given_[factorIndex(i, k)] = true;
   }
-  int next = 0;
-  for (int& m : matrix_slot_) {
-    if (m == 0) m = next++;
-  }
-  matrix_blocks_ = next;
 }
 
 int BlockSparseCholesky::factorIndex(int row, int col) const {
@@ -124,37 +119,21 @@ BlockSparseCholesky::Slot BlockSparseCholesky::slot(int a, int b) const {
     throw std::invalid_argument("BlockSparseCholesky::slot: block (" + std::to_string(a) + ", " + std::to_string(b) +
                                 ") is out of range");
   const int pa = position_[a], pb = position_[b];
-  if (pa == pb) return {matrix_slot_[col_start_[pa]], false};
+  if (pa == pb) return {col_start_[pa], false};
   const int l = factorIndex(std::max(pa, pb), std::min(pa, pb));
-  if (l < 0 || matrix_slot_[l] < 0)
+  if (l < 0 || !given_[l])
     throw std::invalid_argument("BlockSparseCholesky::slot: block (" + std::to_string(a) + ", " + std::to_string(b) +
                                 ") is not in the pattern");
   // The entry holds block (row, col) of P A P^T, that is A_ab when a is the later one.
-  return {matrix_slot_[l], pa < pb};
+  return {l, pa < pb};
 }
 
-Eigen::VectorXd BlockSparseCholesky::multiply(const std::vector<Mat7>& A, const Eigen::VectorXd& x) const {
-  Eigen::VectorXd y = Eigen::VectorXd::Zero(x.size());
-  for (int k = 0; k < blocks(); ++k) {
-    const int c = 7 * original_[k];
-    y.segment<7>(c).noalias() += A[matrix_slot_[col_start_[k]]] * x.segment<7>(c);
-    for (int p = col_start_[k] + 1; p < col_start_[k + 1]; ++p) {
-      if (matrix_slot_[p] < 0) continue;  // fill-in: zero in A
-      const Mat7& B = A[matrix_slot_[p]];
-      const int r = 7 * original_[row_[p]];
-      y.segment<7>(r).noalias() += B * x.segment<7>(c);
-      y.segment<7>(c).noalias() += B.transpose() * x.segment<7>(r);
-    }
-  }
-  return y;
+void BlockSparseCholesky::clear() {
+  for (Mat7& m : values_) m.setZero();
 }
 
-bool BlockSparseCholesky::factorize(const std::vector<Mat7>& A, const Eigen::VectorXd& damping) {
-  L_.resize(row_.size());
-  for (size_t l = 0; l < L_.size(); ++l) {
-    if (matrix_slot_[l] >= 0) L_[l] = A[matrix_slot_[l]];
-    else L_[l].setZero();
-  }
+bool BlockSparseCholesky::factorize(const Eigen::VectorXd& damping) {
+  std::vector<Mat7>& L_ = values_;
   for (int k = 0; k < blocks(); ++k) L_[col_start_[k]].diagonal() += damping.segment<7>(7 * original_[k]);
   Eigen::LLT<Mat7> llt;
   // Right-looking: factor column k, then subtract its outer products from the later columns. The
@@ -183,6 +162,7 @@ bool BlockSparseCholesky::factorize(const std::vector<Mat7>& A, const Eigen::Vec
 }
 
 Eigen::VectorXd BlockSparseCholesky::solve(const Eigen::VectorXd& b) const {
+  const std::vector<Mat7>& L_ = values_;
   const int n = blocks();
   Eigen::VectorXd y(b.size());
   for (int k = 0; k < n; ++k) y.segment<7>(7 * k) = b.segment<7>(7 * original_[k]);

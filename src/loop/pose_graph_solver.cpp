@@ -154,7 +154,6 @@ PoseGraphSolver::PoseGraphSolver(const std::vector<PoseGraphEdge>& edges, const 
     const BlockSparseCholesky::Slot ij = fi >= 0 && fj >= 0 ? cholesky_.slot(fi, fj) : BlockSparseCholesky::Slot{};
     terms_.push_back({k, fi, fj, ij, edges[k].S_i_j.inverse()});
   }
-  H_.assign(cholesky_.matrixBlocks(), Mat7::Zero());
 }
 
 std::vector<int> PoseGraphSolver::freeIndices(const std::vector<PoseGraphEdge>& edges,
@@ -210,14 +209,20 @@ bool PoseGraphSolver::reuseLastSolve(const std::vector<Sim3>& poses, const std::
       return false;
   }
   if (!reweigh(weight, &at_x_)) return false;
-  if (weight != last_weight_ && !linearise(x_, at_x_, weight, &gradient_converged_)) return false;
+  if ((weight != last_weight_ || !h_assembled_) && !linearise(x_, at_x_, weight, &gradient_converged_)) return false;
   *gradient_converged = gradient_converged_;
   return true;
 }
 
 bool PoseGraphSolver::linearise(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight,
                                 bool* gradient_converged) {
-  for (Mat7& b : H_) b.setZero();
+  assemble(x, ev, weight);
+  return gradientTest(x, gradient_converged);
+}
+
+void PoseGraphSolver::assemble(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight) {
+  cholesky_.clear();
+  std::vector<Mat7>& H = cholesky_.matrix();
   g_ = Eigen::VectorXd::Zero(7 * static_cast<Eigen::Index>(cholesky_.blocks()));
   for (size_t k = 0; k < terms_.size(); ++k) {
     const Term& t = terms_[k];
@@ -233,19 +238,21 @@ bool PoseGraphSolver::linearise(const std::vector<Sim3>& x, const Evaluation& ev
     const Mat7 H_ij = -f.Ad_j_i.transpose() * H_jj;
     const Vec7 g_j = WJ.transpose() * r;
     if (t.fi >= 0) {
-      H_[diagonal_slot_[t.fi]].noalias() -= H_ij * f.Ad_j_i;
+      H[diagonal_slot_[t.fi]].noalias() -= H_ij * f.Ad_j_i;
       g_.segment<7>(7 * t.fi).noalias() -= f.Ad_j_i.transpose() * g_j;
     }
     if (t.fj >= 0) {
-      H_[diagonal_slot_[t.fj]] += H_jj;
+      H[diagonal_slot_[t.fj]] += H_jj;
       g_.segment<7>(7 * t.fj) += g_j;
     }
     if (t.fi >= 0 && t.fj >= 0) {
-      if (t.ij.transposed) H_[t.ij.index] += H_ij.transpose();
-      else H_[t.ij.index] += H_ij;
+      if (t.ij.transposed) H[t.ij.index] += H_ij.transpose();
+      else H[t.ij.index] += H_ij;
     }
   }
-  return gradientTest(x, gradient_converged);
+  h_diagonal_.resize(g_.size());
+  for (int f = 0; f < cholesky_.blocks(); ++f) h_diagonal_.segment<7>(7 * f) = H[diagonal_slot_[f]].diagonal();
+  h_assembled_ = true;
 }
 
 bool PoseGraphSolver::gradientTest(const std::vector<Sim3>& x, bool* converged) const {
@@ -263,11 +270,13 @@ bool PoseGraphSolver::gradientTest(const std::vector<Sim3>& x, bool* converged) 
 }
 
 bool PoseGraphSolver::computeStep(const Eigen::VectorXd& damping, Eigen::VectorXd* delta, double* model_decrease) {
-  if (!cholesky_.factorize(H_, damping)) return false;
+  h_assembled_ = false;  // factorised in place
+  if (!cholesky_.factorize(damping)) return false;
   *delta = -cholesky_.solve(g_);
   if (!delta->allFinite()) return false;
-  // cost - model cost = -(g . delta + delta^T H delta / 2), with the undamped H.
-  *model_decrease = -(g_.dot(*delta) + 0.5 * delta->dot(cholesky_.multiply(H_, *delta)));
+  // cost - model cost = -(g . delta + delta^T H delta / 2) with the undamped H, and the step solves
+  // (H + D) delta = -g: delta^T H delta = -delta^T (g + D delta).
+  *model_decrease = 0.5 * (delta->dot(damping.cwiseProduct(*delta)) - g_.dot(*delta));
   return *model_decrease > 0.0;
 }
 
@@ -316,10 +325,7 @@ SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<
   // system is solved unscaled; the scaling shapes the LM diagonal through its clamp.
   const Eigen::Index n = g_.size();
   Eigen::VectorXd column_scale2(n), lm_diagonal(n), damping(n), delta;
-  for (int f = 0; f < cholesky_.blocks(); ++f) {
-    const Vec7 d = H_[diagonal_slot_[f]].diagonal();
-    column_scale2.segment<7>(7 * f) = (1.0 / (1.0 + d.array().sqrt())).square().matrix();
-  }
+  column_scale2 = (1.0 / (1.0 + h_diagonal_.array().sqrt())).square().matrix();
   double radius = s.initial_radius, decrease_factor = 2.0;
   double x_norm = -1.0;  // no parameter test before the first successful step, as in Ceres 2.1
   bool successful = true, new_diagonal = true;
@@ -327,11 +333,11 @@ SolveSummary PoseGraphSolver::solve(std::vector<Sim3>* poses, const std::vector<
   while (summary.iterations < max_iterations && !(successful && gradient_converged) &&
          radius > s.min_radius) {
     if (new_diagonal) {
-      for (int f = 0; f < cholesky_.blocks(); ++f) lm_diagonal.segment<7>(7 * f) = H_[diagonal_slot_[f]].diagonal();
-      lm_diagonal = (lm_diagonal.cwiseProduct(column_scale2)).cwiseMax(s.min_diagonal).cwiseMin(s.max_diagonal);
+      lm_diagonal = (h_diagonal_.cwiseProduct(column_scale2)).cwiseMax(s.min_diagonal).cwiseMin(s.max_diagonal);
       new_diagonal = false;
     }
     damping = lm_diagonal.cwiseQuotient(column_scale2) / radius;
+    if (!h_assembled_) assemble(x, at_x, weight);  // a factorisation after a refused step took it
     double model_decrease = 0;
     if (!computeStep(damping, &delta, &model_decrease)) {
       if (++invalid_steps >= s.max_consecutive_invalid_steps) {

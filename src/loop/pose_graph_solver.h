@@ -107,10 +107,12 @@ class PoseGraphSolver {
   /// solve from what the previous solve ended with, when it ended at these poses: successive
   /// GNC solves and the final solve start where the previous one stopped. False: compute them.
   bool reuseLastSolve(const std::vector<Sim3>& poses, const std::vector<double>& weight, bool* gradient_converged);
-  /// The gradient g_ and the normal matrix H_ = J^T W J at x (evaluated as ev), and the gradient
-  /// test's verdict; false when that test cannot be evaluated.
+  /// assemble() and the gradient test's verdict; false when that test cannot be evaluated.
   bool linearise(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight,
                  bool* gradient_converged);
+  /// The gradient g_, the normal matrix H = J^T W J (into cholesky_.matrix()) and its diagonal
+  /// h_diagonal_ at x, evaluated as ev.
+  void assemble(const std::vector<Sim3>& x, const Evaluation& ev, const std::vector<double>& weight);
   /// Ceres' gradient test: converged when max |x - x * exp(-g)| over the free vertices (ambient
   /// coordinates) is at most gradient_tolerance. False (a failure, as in Ceres) when g is not
   /// finite or a retraction fails; the vertices after the first one over the tolerance are not
@@ -118,7 +120,9 @@ class PoseGraphSolver {
   bool gradientTest(const std::vector<Sim3>& x, bool* converged) const;
   /// The step solving (H + diag(damping)) delta = -g and the decrease of the quadratic model it
   /// predicts; false (an invalid step) when the system is not positive definite, the step is not
-  /// finite or the predicted decrease is not positive.
+  /// finite or the predicted decrease is not positive. H is factorised in place: a next step at the
+  /// same point (after a refused one) assembles it again, which costs less than keeping a copy
+  /// through every step (steps are rarely refused: none in pgo_bench).
   bool computeStep(const Eigen::VectorXd& damping, Eigen::VectorXd* delta, double* model_decrease);
   /// out = x with the free vertices moved by delta, false when a retraction fails.
   bool retractAll(const std::vector<Sim3>& x, const Eigen::VectorXd& delta, std::vector<Sim3>* out) const;
@@ -132,12 +136,14 @@ class PoseGraphSolver {
   BlockSparseCholesky cholesky_;
   std::vector<int> diagonal_slot_;  ///< per free index: where its diagonal block of H goes
   std::vector<Term> terms_;         ///< the edges touching a free vertex
-  std::vector<Mat7> H_;             ///< normal matrix, in cholesky_'s layout
   Eigen::VectorXd g_;               ///< gradient J^T W r
+  Eigen::VectorXd h_diagonal_;      ///< diagonal of H
+  bool h_assembled_ = false;        ///< cholesky_.matrix() holds H (not yet factorised)
   TrustRegionSettings settings_;
   // Work space of solve(), kept across the solves of one optimisation (they are many under GNC).
   // After a solve that did not fail, x_ holds the poses it returned, at_x_ their evaluation, and
-  // H_, g_, gradient_converged_ their linearisation with the weights last_weight_.
+  // g_, h_diagonal_, gradient_converged_ (and H while h_assembled_) their linearisation with the
+  // weights last_weight_.
   std::vector<Sim3> x_, candidate_;
   Evaluation at_x_, at_candidate_;
   bool last_solve_valid_ = false;
