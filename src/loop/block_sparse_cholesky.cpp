@@ -133,28 +133,28 @@ void BlockSparseCholesky::clear() {
 }
 
 bool BlockSparseCholesky::factorize(const Eigen::VectorXd& damping) {
-  std::vector<Mat7>& L_ = values_;
-  for (int k = 0; k < blocks(); ++k) L_[col_start_[k]].diagonal() += damping.segment<7>(7 * original_[k]);
+  std::vector<Mat7>& L = values_;
+  for (int k = 0; k < blocks(); ++k) L[col_start_[k]].diagonal() += damping.segment<7>(7 * original_[k]);
   Eigen::LLT<Mat7> llt;
   // Right-looking: factor column k, then subtract its outer products from the later columns. The
   // rows of column k below the diagonal all appear in the column of each of them (a property of
   // the elimination tree), in the same ascending order, so one forward scan finds every target.
   for (int k = 0; k < blocks(); ++k) {
-    Mat7& D = L_[col_start_[k]];
+    Mat7& D = L[col_start_[k]];
     llt.compute(D);
     if (llt.info() != Eigen::Success) return false;
     // The diagonal block keeps D^-1 of its factor D: every later use is a product with it, and a
     // 7x7 product is much cheaper than a triangular solve with a block right-hand side.
     D = lowerTriangularInverse(llt.matrixL());
     const int begin = col_start_[k] + 1, end = col_start_[k + 1];
-    for (int p = begin; p < end; ++p) L_[p] = L_[p] * D.transpose();
+    for (int p = begin; p < end; ++p) L[p] = L[p] * D.transpose();
     for (int q = begin; q < end; ++q) {
       const int column = row_[q];
-      L_[col_start_[column]].noalias() -= L_[q] * L_[q].transpose();
+      L[col_start_[column]].noalias() -= L[q] * L[q].transpose();
       int target = col_start_[column] + 1;
       for (int p = q + 1; p < end; ++p) {
         while (row_[target] != row_[p]) ++target;
-        L_[target].noalias() -= L_[p] * L_[q].transpose();
+        L[target].noalias() -= L[p] * L[q].transpose();
       }
     }
   }
@@ -162,19 +162,19 @@ bool BlockSparseCholesky::factorize(const Eigen::VectorXd& damping) {
 }
 
 Eigen::VectorXd BlockSparseCholesky::solve(const Eigen::VectorXd& b) const {
-  const std::vector<Mat7>& L_ = values_;
+  const std::vector<Mat7>& L = values_;
   const int n = blocks();
   Eigen::VectorXd y(b.size());
   for (int k = 0; k < n; ++k) y.segment<7>(7 * k) = b.segment<7>(7 * original_[k]);
   for (int k = 0; k < n; ++k) {  // L y' = y
-    y.segment<7>(7 * k) = L_[col_start_[k]] * y.segment<7>(7 * k);
+    y.segment<7>(7 * k) = L[col_start_[k]] * y.segment<7>(7 * k);
     for (int p = col_start_[k] + 1; p < col_start_[k + 1]; ++p)
-      y.segment<7>(7 * row_[p]).noalias() -= L_[p] * y.segment<7>(7 * k);
+      y.segment<7>(7 * row_[p]).noalias() -= L[p] * y.segment<7>(7 * k);
   }
   for (int k = n - 1; k >= 0; --k) {  // L^T x = y'
     for (int p = col_start_[k] + 1; p < col_start_[k + 1]; ++p)
-      y.segment<7>(7 * k).noalias() -= L_[p].transpose() * y.segment<7>(7 * row_[p]);
-    y.segment<7>(7 * k) = L_[col_start_[k]].transpose() * y.segment<7>(7 * k);
+      y.segment<7>(7 * k).noalias() -= L[p].transpose() * y.segment<7>(7 * row_[p]);
+    y.segment<7>(7 * k) = L[col_start_[k]].transpose() * y.segment<7>(7 * k);
   }
   Eigen::VectorXd x(b.size());
   for (int k = 0; k < n; ++k) x.segment<7>(7 * original_[k]) = y.segment<7>(7 * k);
