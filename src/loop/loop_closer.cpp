@@ -409,9 +409,7 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
     edges_.push_back(e);
     // A loop the map already agrees with (an earlier correction closed it, or there is no drift)
     // joins the graph without an optimisation of its own.
-    const Vec7 r = poseGraphResidual(m.S_world_cam, q.S_world_cam, e.S_i_j);
-    const double chi2 = r.dot(e.information * r);
-    if (chi2 < options_.graph.tls_chi2) {
+    if (chi2(e) < options_.graph.tls_chi2) {
       records_.back().accepted = true;
       ++stats_.accepted;
       ++stats_.consistent_loops;
@@ -439,6 +437,11 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
     }
     if (optimiseAndPost(e.record, s->retired_ns)) break;  // one loop per query
   }
+}
+
+double LoopCloser::chi2(const Edge& e) const {
+  const Vec7 r = poseGraphResidual(vertices_.at(e.i)->S_world_cam, vertices_.at(e.j)->S_world_cam, e.S_i_j);
+  return r.dot(e.information * r);
 }
 
 bool LoopCloser::optimiseAndPost(int newest_loop_record, int64_t retired_ns) {
@@ -537,13 +540,10 @@ std::optional<MapCorrection> LoopCloser::finalOptimisation() {
   std::unique_lock<std::mutex> lock(mutex_);
   if (pending_) return pending_;
   if (!options_.final_optimisation || stats_.accepted == 0) return std::nullopt;
-  {
+  if (spdlog::should_log(spdlog::level::debug)) {
     std::vector<double> c;
     for (const Edge& e : edges_)
-      if (e.kind == PoseGraphEdgeKind::Loop) {
-        const Vec7 r = poseGraphResidual(vertices_.at(e.i)->S_world_cam, vertices_.at(e.j)->S_world_cam, e.S_i_j);
-        c.push_back(r.dot(e.information * r));
-      }
+      if (e.kind == PoseGraphEdgeKind::Loop) c.push_back(chi2(e));
     std::sort(c.begin(), c.end());
     double sum = 0;
     for (double x : c) sum += x;

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "dsmloop/util/error.h"
+#include "dsmloop/util/stats.h"
 
 namespace dsmloop {
 
@@ -16,12 +17,6 @@ constexpr const char* kHeader =
     "query_kf,match_kf,query_t_ns,match_t_ns,bow_score,orb_matches,pnp_inliers_query,pnp_inliers_match,"
     "projection_matches,sim3_inliers,mean_residual_px,scale,accepted,reason,tx,ty,tz,direct";
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 double maxOf(const std::vector<double>& v) { return v.empty() ? 0 : *std::max_element(v.begin(), v.end()); }
 }  // namespace
 

@@ -2,6 +2,8 @@
 // scale from the depths, matching by projection, then the robust refinement (sim3_refine_ceres.cpp).
 #include "dsmloop/loop/sim3_verify.h"
 
+#include "dsmloop/util/stats.h"
+
 #include <algorithm>
 #include <array>
 #include <climits>
@@ -256,12 +258,6 @@ void searchByProjection(const LoopView& from, const LoopView& to, const CornerGr
     const int fi = static_cast<int>(i);
     out.push_back(from_is_query ? Candidate{fi, best, d1} : Candidate{best, fi, d1});
   }
-}
-
-double median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  const size_t n = v.size();
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
 }  // namespace

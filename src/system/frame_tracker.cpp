@@ -470,9 +470,9 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
   }
   const KeyframeOptions& ko = options_.keyframe;
   const double image_wh = cam_.width + cam_.height;
+  auto ref_age_s = [&] { return std::abs(nsToSec(t_ns) - nsToSec(ref_ptr_->t_ns)); };
   auto decide = [&](const TrackResult& fit) {
-    const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref_ptr_->t_ns));
-    return decideKeyframe(fit, ko, image_wh, first_rmse_ > 0 ? first_rmse_ : fit.rmse, dt);
+    return decideKeyframe(fit, ko, image_wh, first_rmse_ > 0 ? first_rmse_ : fit.rmse, ref_age_s());
   };
   // Threaded mode: the previous keyframe may still be in the mapper, so this fit is against the
   // keyframe before it and a keyframe it asks for is measured from the wrong place (see
@@ -516,8 +516,8 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
   last_b_ = best.b;
 
   // Keyframe decision.
-  const double dt = std::abs(nsToSec(t_ns) - nsToSec(ref.t_ns));
-  const KeyframeDecision kd = decideKeyframe(best, ko, image_wh, first_rmse_, dt);
+  const double dt = ref_age_s();
+  const KeyframeDecision kd = decide(best);  // first_rmse_ is set by now
   if (!resumed && !kd.wanted) {
     deferred_ = 0;
     return std::nullopt;

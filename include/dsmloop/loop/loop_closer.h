@@ -197,6 +197,8 @@ class LoopCloser {
   /// Returns false when the newest loop edge was rejected.
   bool optimiseAndPost(int newest_loop_record, int64_t retired_ns);
   bool canProcess() const { return !pending_ && !queue_.empty(); }
+  /// An edge's chi-square at the current vertex poses.
+  double chi2(const Edge& e) const;
 
   LoopClosingOptions options_;
   const Vocabulary& vocabulary_;
