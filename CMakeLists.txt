@@ -98,6 +98,8 @@ if(DSMLOOP_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
   # tests/<module>/*_test.cpp -> one executable test_<module>
+  # Per-test timeout in seconds (scripts/sanitize.sh raises it: sanitized tests run 2-10x slower).
+  set(DSMLOOP_TEST_TIMEOUT 600 CACHE STRING "ctest TIMEOUT of each test, in seconds")
   foreach(m ${DSMLOOP_MODULES} app)
     file(GLOB tsrcs CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/tests/${m}/*_test.cpp)
     if(tsrcs)
@@ -118,7 +120,7 @@ if(DSMLOOP_BUILD_TESTS)
         DSMLOOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
         DSMLOOP_BINARY="${PROJECT_BINARY_DIR}/bin/dsmloop"
         DSMLOOP_SHARED_DATA="${PROJECT_SOURCE_DIR}/../shared/data")
-      gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+      gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DSMLOOP_TEST_TIMEOUT})
     endif()
   endforeach()
 endif()

@@ -4,6 +4,7 @@
 // below the odometry's; the deterministic mode stays reproducible bit for bit with loops on.
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -94,6 +95,23 @@ TEST_F(LoopPipeline, DeterministicWithLoopsOn) {
   runDataset(root_ + "/data", config(true), root_ + "/b", false);
   EXPECT_EQ(readText(root_ + "/a/trajectory.txt"), readText(root_ + "/b/trajectory.txt"));
   EXPECT_EQ(readText(root_ + "/a/loops.csv"), readText(root_ + "/b/loops.csv"));
+}
+
+// The same sequence in the threaded mode, as `dsmloop run` runs by default: the mapping thread
+// and the loop closer's own thread, the corrections applied while the tracker goes on. The
+// schedule varies from run to run, so only what every schedule must give is checked; this is
+// also the loop thread's test for ThreadSanitizer (scripts/sanitize.sh tsan).
+TEST_F(LoopPipeline, ThreadedModeAcceptsTheRevisitToo) {
+  RunConfig cfg = config(true);
+  cfg.system.mapping_thread = true;
+  const RunSummary s = runDataset(root_ + "/data", cfg, root_ + "/threaded", false);
+  const auto loops = readAcceptedLoops(root_ + "/threaded/loops.csv");
+  std::printf("threaded: APE %.4f m, %zu of %zu frames tracked, %zu loops accepted\n", ape(root_ + "/threaded"),
+              s.frames_tracked, s.frames, loops.size());
+  EXPECT_EQ(s.lost, 0);
+  EXPECT_GE(s.frames_tracked, s.frames - 20);
+  ASSERT_GE(loops.size(), 1u);
+  for (const auto& [tq, tm] : loops) EXPECT_GT((tq - tm) * 1e-9, 8.0);
 }
 
 }  // namespace
