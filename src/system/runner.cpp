@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <mutex>
 #include <thread>
 
 #include "dsmloop/eval/eval.h"
@@ -124,7 +125,13 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     }
     // 8-bit grey, or float irradiance with photometric calibration (tracked as it is).
     system.addFrame(f->index, f->t_ns, f->image, f->exposure_ms.value_or(0.0));
-    bar.update(done, "kf " + std::to_string(system.map().size()));
+    size_t keyframes = 0;
+    {
+      // The mapping thread adds keyframes meanwhile (under the map's mutex).
+      std::lock_guard<std::mutex> lock(system.map().mutex());
+      keyframes = system.map().size();
+    }
+    bar.update(done, "kf " + std::to_string(keyframes));
   }
   system.finish();
   bar.finish();
