@@ -12,6 +12,7 @@
 #include <string>
 
 #include "commands.h"
+#include "dsmloop/util/atomic_file.h"
 #include "dsmloop/eval/eval.h"
 #include "dsmloop/eval/plot.h"
 #include "dsmloop/io/dataset.h"
@@ -95,11 +96,7 @@ std::string statsText(const MetricResult& m) {
 }
 
 void writeText(const std::string& path, const std::string& text) {
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) throw InputError(path, "cannot open for writing");
-  f << text;
-  f.close();
-  if (!f) throw InputError(path, "write failed");
+  writeFileAtomic(path, text, true);
 }
 
 std::string errorsCsv(const MetricResult& ape, const MetricResult& rpe) {

@@ -6,12 +6,13 @@
 
 #include "commands.h"
 #include "dsmloop/system/runner.h"
+#include "dsmloop/util/interrupt.h"
 #include "dsmloop/util/options_io.h"
 
 namespace {
 struct RunArgs {
   std::string dataset, out = "out", config, format, calib, corners, vocab, loop;
-  int camera = 0, start = 0, end = -1, max_frames = -1, seed = -1;
+  int camera = 0, start = 0, end = -1, max_frames = -1, seed = -1, threads = -1;
   bool reverse = false, realtime = false, print_config = false, no_progress = false;
 };
 
@@ -29,6 +30,8 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
   cmd->add_option("--calib", args->calib, "Calibration YAML for image folders and videos");
   cmd->add_option("--config", args->config, "YAML configuration file (see --print-config)");
   cmd->add_option("--seed", args->seed, "Random seed");
+  cmd->add_option("--threads", args->threads, "Worker threads of the parallel parts (0: one per core; same results in the deterministic mode)")
+      ->check(CLI::Range(0, 256));
   cmd->add_option("--loop", args->loop, "Loop closure: on|off (default on; needs the vocabulary)")->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--corners", args->corners, "FAST corners in the point selection: on|off")->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--vocab", args->vocab, "Bag-of-words vocabulary (default: the shipped data/vocab/default.dsmvoc; 'none': off)");
@@ -46,6 +49,7 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     if (args->end != -1) cfg.dataset.end = args->end;
     if (args->max_frames != -1) cfg.dataset.max_frames = args->max_frames;
     if (args->seed >= 0) cfg.system.seed = args->seed;
+    if (args->threads >= 0) cfg.threads = args->threads;
     if (!args->corners.empty()) cfg.system.corners = args->corners == "on";
     if (!args->loop.empty()) cfg.system.loop.enabled = args->loop == "on";
     if (!args->vocab.empty()) cfg.system.vocabulary = args->vocab;
@@ -57,7 +61,11 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
       return;
     }
     if (args->dataset.empty()) throw dsmloop::InputError("run: a DATASET argument is required");
-    const dsmloop::RunSummary s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress);
+    dsmloop::RunSummary s;
+    {
+      const dsmloop::InterruptScope interrupts;  // Ctrl-C / SIGTERM: stop, write what exists, exit 128 + signal
+      s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress);
+    }
     std::printf("frames %zu, tracked %zu, keyframes %zu, points %zu, lost %d, skipped %d, loops %d, %.1f frames/s\n", s.frames,
                 s.frames_tracked, s.keyframes, s.points, s.lost, s.skipped, s.loops_accepted, s.fps);
     if (std::abs(s.focalScale() - 1.0) > 1e-4)
@@ -71,6 +79,11 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     if (s.has_ape) std::printf("APE (Sim3-aligned) against the dataset's ground truth: rmse %.4f m over %zu poses\n", s.ape_rmse, s.ape_n);
     std::printf("results in %s\n", s.out_dir.c_str());
     exit_code = 0;
+    if (s.interrupt_signal) {
+      std::printf("interrupted by %s after %zu of %zu frames: the results above are those of the frames processed\n",
+                  dsmloop::interruptName(s.interrupt_signal), s.frames_processed, s.frames);
+      exit_code = 128 + s.interrupt_signal;
+    }
   });
 });
 }  // namespace

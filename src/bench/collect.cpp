@@ -12,6 +12,7 @@
 #include "dsmloop/eval/eval.h"
 #include "dsmloop/eval/plot.h"
 #include "dsmloop/io/dataset.h"
+#include "dsmloop/util/atomic_file.h"
 #include "dsmloop/util/error.h"
 
 namespace dsmloop::bench {
@@ -80,7 +81,7 @@ void writeEvalJson(const std::string& run_dir, const RunRecord& r, const RunOutp
                       {"frames", known(o.frames)}, {"frames_tracked", known(o.tracked)}, {"keyframes", known(o.keyframes)},
                       {"lost", known(o.lost)},    {"loops", o.loops},            {"fps", o.fps >= 0 ? nlohmann::json(o.fps) : nlohmann::json(nullptr)},
                       {"wall_s", o.status.wall_s}};
-  std::ofstream(fs::path(run_dir) / "eval.json") << j.dump(2) << "\n";
+  writeFileAtomic((fs::path(run_dir) / "eval.json").string(), j.dump(2) + "\n");
 }
 
 RunRecord recordOf(const RunKey& k) {
@@ -151,11 +152,7 @@ std::vector<TopView> medianTopViews(const BenchReport& rep, const BenchPlan& pla
   return views;
 }
 
-void writeFile(const fs::path& p, const std::string& text) {
-  std::ofstream f(p, std::ios::binary | std::ios::trunc);
-  f << text;
-  if (!f) throw InputError(p.string(), "cannot write");
-}
+void writeFile(const fs::path& p, const std::string& text) { writeFileAtomic(p.string(), text, true); }
 
 }  // namespace
 

@@ -1,4 +1,5 @@
 #include "dsmloop/bench/plan.h"
+#include "dsmloop/util/atomic_file.h"
 
 #include <filesystem>
 #include <fstream>
@@ -18,9 +19,7 @@ void writePlan(const std::string& dir, const BenchPlan& p) {
   j["methods"] = nlohmann::json::array();
   for (const PlanMethod& m : p.methods) j["methods"].push_back({{"name", m.name}, {"pattern", m.pattern}, {"loops", m.loops}});
   fs::create_directories(dir);
-  std::ofstream f(fs::path(dir) / "bench.json");
-  f << j.dump(2) << "\n";
-  if (!f) throw InputError(dir + "/bench.json", "cannot write");
+  writeFileAtomic((fs::path(dir) / "bench.json").string(), j.dump(2) + "\n");
 }
 
 BenchPlan readPlan(const std::string& dir) {

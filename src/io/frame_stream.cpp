@@ -10,6 +10,7 @@ namespace dsmloop {
 
 void FrameStreamOptions::check() const {
   requireOption(queue_capacity >= 1 && queue_capacity <= 1024, "stream.queue_capacity", "must be in [1, 1024]");
+  requireOption(blank_max_range >= -1 && blank_max_range <= 255, "stream.blank_max_range", "must be in [-1, 255]");
   undistort.check();
 }
 
@@ -56,6 +57,17 @@ StreamFrame FrameStream::prepare(size_t i) const {
     f.corrupt = true;
     f.error = f.name + ": cannot decode image (" + e.err + ")";
     return f;
+  }
+  if (options_.blank_max_range >= 0) {
+    double lo = 0, hi = 0;
+    cv::minMaxLoc(raw, &lo, &hi);
+    if (hi - lo <= options_.blank_max_range) {
+      f.corrupt = true;
+      f.error = f.name + (lo == hi ? ": blank image (every pixel is " + std::to_string(static_cast<int>(lo)) + ")"
+                                   : ": blank image (every pixel within " + std::to_string(static_cast<int>(lo)) + "-" +
+                                         std::to_string(static_cast<int>(hi)) + ")");
+      return f;
+    }
   }
   if (use_photometric_) {
     f.image = undistorter_.undistort(applyPhotometric(dataset_.photometric(), raw));

@@ -1,6 +1,7 @@
 // Trajectory files: TUM, EuRoC/ASL CSV and KITTI, read strictly (every problem names the file and
 // the line) and written so that reading them back gives the same numbers.
 #include "dsmloop/io/trajectory.h"
+#include "dsmloop/util/atomic_file.h"
 
 #include <fmt/format.h>
 
@@ -316,11 +317,7 @@ void writeTrajectory(const std::string& path, const Trajectory& traj, Trajectory
       case TrajectoryFormat::Auto: break;
     }
   }
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) throw InputError(path, "cannot open for writing");
-  f.write(out.data(), static_cast<std::streamsize>(out.size()));
-  f.close();
-  if (!f) throw InputError(path, "write failed");
+  writeFileAtomic(path, out, true);
 }
 
 int64_t secToNs(double t_s) {

@@ -108,7 +108,8 @@ struct LoopCloser::Snapshot {
   SE3 T_world_cam;
   LoopView view;
   std::vector<Vec3> points;  ///< sample of the keyframe's points in its camera frame
-  DirectLoopSide direct;     ///< image (shared with the map, never written) and points for the direct refinement
+  DirectLoopSide direct;     ///< camera and points for the direct refinement (no image: see `image`)
+  std::shared_ptr<const CompactImage> image;  ///< the keyframe's compressed image (shared with the map)
 };
 
 struct LoopCloser::Vertex {
@@ -117,7 +118,8 @@ struct LoopCloser::Vertex {
   Sim3 S_world_cam;  ///< original units; scale() == sc
   LoopView view;     ///< current units (idepths divided by the corrections' factors)
   std::vector<Vec3> points;  ///< current units
-  DirectLoopSide direct;     ///< current units
+  DirectLoopSide direct;     ///< current units; its image is decoded from `image` when a loop is refined
+  std::shared_ptr<const CompactImage> image;
   std::vector<int> neighbours;  ///< vertices linked by odometry or covisibility edges
   double depth = 1;  ///< median depth of its points, original units (sets its edges' translation sigma)
   /// Current pose: camera (current units) to world.
@@ -169,7 +171,8 @@ void LoopCloser::addKeyframe(const Keyframe& kf, const PinholeCamera& camera) {
   }
   if (options_.direct.enabled) {
     s->direct.camera = camera;
-    s->direct.image = kf.image;  // cv::Mat shares the buffer; the map never writes a keyframe image
+    // Made by the mapper when the keyframe left the window (made here for other callers).
+    s->image = kf.compact_image ? kf.compact_image : kf.image.empty() ? nullptr : CompactImage::encode(kf.image);
     const size_t dstride = std::max<size_t>(1, (good + kMaxDirectPoints - 1) / kMaxDirectPoints);
     k = 0;
     for (const MapPoint& p : kf.points) {
@@ -265,6 +268,7 @@ void LoopCloser::addVertex(const Snapshot& s) {
   v->view = s.view;
   v->points = s.points;
   v->direct = s.direct;
+  v->image = s.image;
   v->depth = medianDepth(v->points);
   BowVector bow;
   vocabulary_.transform(v->view.descriptors, bow, &v->view.features, kFeatureVectorDepth);
@@ -361,7 +365,6 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
     // Verification works on copies, without the lock: the views change only in
     // correctionApplied(), which cannot run while no correction is pending.
     const LoopView qv = q.view, mv = m.view;
-    const DirectLoopSide qd = q.direct, md = m.direct;
     lock.unlock();
     Timer t;
     Sim3VerifyResult res = verifyLoop(qv, mv, options_.verify, seed_ + static_cast<uint64_t>(s->id) * 7919u + static_cast<uint64_t>(cid));
@@ -369,6 +372,11 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
     if (res.accepted && !options_.direct.enabled) {
       direct = "off";
     } else if (res.accepted) {
+      lock.lock();
+      DirectLoopSide qd = q.direct, md = m.direct;
+      lock.unlock();
+      if (q.image) qd.image = q.image->decode();
+      if (m.image) md.image = m.image->decode();
       const DirectLoopResult d = refineLoopDirect(qd, md, res.S_match_query, options_.direct);
       direct = d.ok ? "ok" : d.reason;
       spdlog::debug("loop {}-{}: direct refinement {} (explained {:.2f} / {:.2f}, {} scale pairs spread {:.3f}, scale {:.4f} -> {:.4f})", s->id, cid,

@@ -1,4 +1,5 @@
 #include "dsmloop/loop/loop_io.h"
+#include "dsmloop/util/atomic_file.h"
 
 #include <algorithm>
 #include <fstream>
@@ -21,8 +22,8 @@ double maxOf(const std::vector<double>& v) { return v.empty() ? 0 : *std::max_el
 }  // namespace
 
 void writeLoopsCsv(const std::string& path, const std::vector<LoopRecord>& records) {
-  std::ofstream out(path);
-  if (!out) throw InputError(path, "cannot write");
+  AtomicFile file(path);
+  std::ostream& out = file.stream();
   out << kHeader << "\n";
   for (const LoopRecord& r : records) {
     const Sim3VerifyResult& v = r.verification;
@@ -32,7 +33,7 @@ void writeLoopsCsv(const std::string& path, const std::vector<LoopRecord>& recor
                        v.projection_matches, v.sim3_inliers, v.mean_residual_px, v.scale, r.accepted ? 1 : 0,
                        r.reason.empty() ? "-" : r.reason, t.x(), t.y(), t.z(), r.direct.empty() ? "-" : r.direct);
   }
-  if (!out) throw InputError(path, "write failed");
+  file.commit();
 }
 
 std::vector<std::pair<int64_t, int64_t>> readAcceptedLoops(const std::string& path) {

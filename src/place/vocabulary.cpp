@@ -1,4 +1,5 @@
 #include "dsmloop/place/vocabulary.h"
+#include "dsmloop/util/atomic_file.h"
 
 #include <algorithm>
 #include <bit>
@@ -358,11 +359,7 @@ void Vocabulary::save(const std::string& path) const {
   char t[8];
   std::memcpy(t, &h, 8);
   b.insert(b.end(), t, t + 8);
-  std::ofstream f(path, std::ios::binary | std::ios::trunc);
-  if (!f) throw InputError(path, "cannot open for writing");
-  f.write(b.data(), static_cast<std::streamsize>(b.size()));
-  f.close();
-  if (!f) throw InputError(path, "write failed");
+  writeFileAtomic(path, std::string(b.begin(), b.end()), true);
 }
 
 Vocabulary Vocabulary::load(const std::string& path) {

@@ -1,10 +1,14 @@
 #include "dsmloop/system/runner.h"
+#include "dsmloop/util/atomic_file.h"
 
 #include "dsmloop/loop/loop_io.h"
 
 #include <spdlog/spdlog.h>
 
+#include <oneapi/tbb/global_control.h>
+
 #include <chrono>
+#include <optional>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -13,6 +17,7 @@
 #include "dsmloop/eval/eval.h"
 #include "dsmloop/io/frame_stream.h"
 #include "dsmloop/io/trajectory.h"
+#include "dsmloop/util/interrupt.h"
 #include "dsmloop/util/options_io.h"
 #include "dsmloop/util/progress.h"
 #include "dsmloop/version.h"
@@ -21,8 +26,8 @@ namespace dsmloop {
 
 namespace {
 void writePly(const std::string& path, const Map& map, const PinholeCamera& cam) {
-  std::ofstream out(path);
-  if (!out) throw InputError(path, "cannot write");
+  AtomicFile file(path);
+  std::ostream& out = file.stream();
   size_t n = 0;
   for (size_t i = 0; i < map.size(); ++i) n += map.keyframe(i).points.size();
   out << "ply\nformat ascii 1.0\nelement vertex " << n
@@ -36,12 +41,13 @@ void writePly(const std::string& path, const Map& map, const PinholeCamera& cam)
           << g << ' ' << g << ' ' << g << '\n';
     }
   }
+  file.commit();
 }
 
 /// One line per processed frame in play order: how it was tracked (docs/run.md, "tracking.csv").
 void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& frames) {
-  std::ofstream out(path);
-  if (!out) throw InputError(path, "cannot write");
+  AtomicFile file(path);
+  std::ostream& out = file.stream();
   out << "# frame,timestamp_s,tracked,keyframe,ref_keyframe,rmse,inlier_ratio,visible_ratio,flow_t_px,flow_rt_px,rel_gain_a,hypothesis,explained\n";
   char buf[128];
   for (const FrameRecord& r : frames) {
@@ -57,21 +63,21 @@ void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& f
       out << ",,,,,," << (r.tracked ? "initialisation" : "none") << ",\n";
     }
   }
+  file.commit();
 }
 }  // namespace
 
 RunSummary runDataset(const std::string& path, const RunConfig& config, const std::string& out_dir, bool progress) {
   config.check();
+  std::optional<tbb::global_control> thread_limit;
+  if (config.threads > 0) thread_limit.emplace(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(config.threads));
   std::unique_ptr<Dataset> ds = openDataset(path, config.dataset);
   if (ds->size() == 0) throw InputError(path, "the dataset has no frames (after --start/--end/--max-frames)");
   std::error_code ec;
   std::filesystem::create_directories(out_dir, ec);
   if (ec) throw InputError(out_dir, "cannot create the output folder: " + ec.message());
-  {
-    std::ofstream cfg(out_dir + "/config.yaml");
-    if (!cfg) throw InputError(out_dir + "/config.yaml", "cannot write");
-    cfg << "# dsmloop " << DSMLOOP_VERSION_STRING << " configuration used for " << path << "\n" << jsonToYaml(optionsToJson(config));
-  }
+  writeFileAtomic(out_dir + "/config.yaml", std::string("# dsmloop ") + DSMLOOP_VERSION_STRING + " configuration used for " + path + "\n" +
+                                                jsonToYaml(optionsToJson(config)));
   FrameStreamOptions fso;
   fso.queue_capacity = config.queue_capacity;
   fso.photometric = config.photometric;
@@ -107,7 +113,17 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   int64_t first_t = 0;
   bool have_first = false;
   size_t done = 0;
+  // Resident memory against keyframes while the run goes on (run.json "memory.trace").
+  struct MemorySample { size_t frames, keyframes; double rss_mib; };
+  std::vector<MemorySample> memory_trace;
+  constexpr size_t kMemoryTraceFrames = 50;
   while (auto f = stream.next()) {
+    if (const int sig = interruptSignal()) {
+      sum.interrupt_signal = sig;
+      spdlog::warn("interrupted by {} after {} of {} frames: writing the results so far (again to stop at once)", interruptName(sig), done,
+                   ds->size());
+      break;
+    }
     ++done;
     if (!have_first) { first_t = f->t_ns; have_first = true; }
     if (config.realtime) {
@@ -125,6 +141,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     // 8-bit grey, or float irradiance with photometric calibration (tracked as it is).
     system.addFrame(f->index, f->t_ns, f->image, f->exposure_ms.value_or(0.0));
     bar.update(done, "kf " + std::to_string(system.map().size()));
+    if (done % kMemoryTraceFrames == 0) memory_trace.push_back({done, system.map().size(), currentMemoryMiB()});
   }
   system.finish();
   bar.finish();
@@ -151,9 +168,9 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   sortByTime(traj);
   sortByTime(kfs);
   if (!traj.empty()) writeTrajectory(out_dir + "/trajectory.txt", traj, TrajectoryFormat::Tum);
-  else std::ofstream(out_dir + "/trajectory.txt");
+  else writeFileAtomic(out_dir + "/trajectory.txt", "");
   if (!kfs.empty()) writeTrajectory(out_dir + "/keyframes.txt", kfs, TrajectoryFormat::Tum);
-  else std::ofstream(out_dir + "/keyframes.txt");
+  else writeFileAtomic(out_dir + "/keyframes.txt", "");
   // The map's points through the camera the map was built with (focal lengths as refined).
   const PinholeCamera used = system.camera();
   writePly(out_dir + "/map.ply", system.map(), used);
@@ -162,6 +179,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   if (loops) writeLoopsCsv(out_dir + "/loops.csv", loops->records());
 
   sum.frames = ds->size();
+  sum.frames_processed = done;
   sum.frames_tracked = traj.size();
   sum.keyframes = system.map().size();
   sum.points = system.map().numPoints();
@@ -182,6 +200,9 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["dataset"] = path;
   j["format"] = ds->format();
   j["frames"] = sum.frames;
+  j["frames_processed"] = sum.frames_processed;
+  j["interrupted"] = sum.interrupt_signal != 0;
+  if (sum.interrupt_signal) j["interrupt_signal"] = interruptName(sum.interrupt_signal);
   j["frames_tracked"] = sum.frames_tracked;
   j["frames_skipped"] = sum.skipped;
   j["frames_dropped"] = sum.dropped;
@@ -204,14 +225,40 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
                  {"self_calibration", config.system.ba.focal_prior > 0}};
   // Per-keyframe figures of the final map, in one pass.
   size_t dormant = 0, with_candidates = 0, corners = 0, corner_points = 0;
+  Keyframe::Memory kf_mem, dormant_mem;
   for (size_t i = 0; i < system.map().size(); ++i) {
     const Keyframe& k = system.map().keyframe(i);
     dormant += k.dormant() ? 1 : 0;
+    kf_mem += k.memory();
+    if (k.dormant()) dormant_mem += k.memory();
     with_candidates += k.place_candidates.empty() ? 0 : 1;
     corners += k.corners.size();
     for (const MapPoint& p : k.points) corner_points += p.is_corner ? 1 : 0;
   }
-  j["dormant_keyframes"] = dormant;  // keyframes whose pyramid is released at the end
+  j["dormant_keyframes"] = dormant;  // keyframes whose pyramid and raw image are released at the end
+  {
+    // What the keyframes of the final map hold, by part (MiB), and the resident memory during the run.
+    auto parts = [](const Keyframe::Memory& m) {
+      constexpr double MiB = 1024.0 * 1024.0;
+      return nlohmann::json{{"pyramid", m.pyramid / MiB}, {"image", m.image / MiB}, {"compact_image", m.compact_image / MiB},
+                            {"points", m.points / MiB}, {"candidates", m.candidates / MiB}, {"corners", m.corners / MiB},
+                            {"other", m.other / MiB}, {"total", m.total() / MiB}};
+    };
+    nlohmann::json trace = {{"frames", nlohmann::json::array()}, {"keyframes", nlohmann::json::array()}, {"rss_mib", nlohmann::json::array()}};
+    for (const MemorySample& m : memory_trace) {
+      trace["frames"].push_back(m.frames);
+      trace["keyframes"].push_back(m.keyframes);
+      trace["rss_mib"].push_back(m.rss_mib);
+    }
+    const size_t nk = system.map().size();
+    j["memory"] = {{"peak_mib", peakMemoryMiB()},
+                   {"end_mib", currentMemoryMiB()},
+                   {"keyframes_mib", parts(kf_mem)},
+                   {"dormant_keyframes_mib", parts(dormant_mem)},
+                   {"kib_per_keyframe", nk ? kf_mem.total() / 1024.0 / static_cast<double>(nk) : 0.0},
+                   {"kib_per_dormant_keyframe", dormant ? dormant_mem.total() / 1024.0 / static_cast<double>(dormant) : 0.0},
+                   {"trace", trace}};
+  }
   nlohmann::json st = nlohmann::json::object();
   for (const auto& [name, s] : system.timings().snapshot())
     st[name] = {{"mean_ms", s.meanMs()}, {"max_ms", s.max_ms}, {"count", s.count}};
@@ -243,7 +290,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
       spdlog::warn("evaluation against the dataset's ground truth failed: {}", e.what());
     }
   }
-  std::ofstream(out_dir + "/run.json") << j.dump(2) << "\n";
+  writeFileAtomic(out_dir + "/run.json", j.dump(2) + "\n");
   return sum;
 }
 

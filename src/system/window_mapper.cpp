@@ -262,7 +262,10 @@ void WindowMapper::optimiseWindow() {
     ++n_anchor;
   }
   for (Keyframe* k : win) {
-    if (k->dormant()) k->pyramid = ImagePyramid(k->image, options_.tracker.levels);  // re-enters the window
+    if (k->dormant()) {  // re-enters the window
+      if (k->image.empty()) k->image = k->compact_image->decode();
+      k->pyramid = ImagePyramid(k->image, options_.tracker.levels);
+    }
     k->last_used = map_.size();
   }
   if (ba_hook_) ba_hook_(win, static_cast<size_t>(n_anchor));
@@ -390,18 +393,22 @@ void WindowMapper::mapKeyframe(KeyframeJob job) {
       k.fixed = true;
       k.candidates.clear();
       k.candidates.shrink_to_fit();
-      // Its last window BA is done: the final hook sees it once (before a dormant pyramid is
-      // released below; the image stays).
+      // Its last window BA is done: its image is compressed (kept that way while dormant) and
+      // the final hook sees it once.
       if (left_window_.size() < map_.size()) left_window_.resize(map_.size(), false);
       if (!left_window_[i]) {
         left_window_[i] = true;
+        if (!k.compact_image) k.compact_image = CompactImage::encode(k.image);
         if (final_hook_) final_hook_(k);
       }
       // Dormant: not in a BA for dormant_after keyframes, and not one of the newest three (the
-      // tracking thread may still be using the previous reference's pyramid).
+      // tracking thread may still be using the previous reference's pyramid). Only the
+      // compressed image stays.
       if (options_.dormant_after > 0 && !k.dormant() && i + 3 < map_.size() &&
-          map_.size() - k.last_used >= static_cast<size_t>(options_.dormant_after))
+          map_.size() - k.last_used >= static_cast<size_t>(options_.dormant_after)) {
         k.pyramid = ImagePyramid();
+        if (k.compact_image) k.image.release();
+      }
     }
   }
   // The covisible keyframes of the new keyframe after its BA: for the place database and the

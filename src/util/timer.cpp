@@ -5,12 +5,14 @@
 
 namespace dsmloop {
 
-double peakMemoryMiB() {
+namespace {
+double statusFieldMiB(const char* field) {
   std::ifstream in("/proc/self/status");
   std::string line;
+  const std::string key(field);
   while (std::getline(in, line)) {
-    if (line.rfind("VmHWM:", 0) == 0) {
-      std::istringstream is(line.substr(6));
+    if (line.rfind(key, 0) == 0) {
+      std::istringstream is(line.substr(key.size()));
       double kb = 0;
       is >> kb;
       return kb / 1024.0;
@@ -18,5 +20,9 @@ double peakMemoryMiB() {
   }
   return 0.0;
 }
+}  // namespace
+
+double peakMemoryMiB() { return statusFieldMiB("VmHWM:"); }
+double currentMemoryMiB() { return statusFieldMiB("VmRSS:"); }
 
 }  // namespace dsmloop

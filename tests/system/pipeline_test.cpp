@@ -2,6 +2,7 @@
 // the trajectory error after Sim(3) alignment is bounded, every frame after initialisation has
 // a pose, and the deterministic mode gives the same trajectory bit for bit.
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cstdio>
@@ -220,9 +221,33 @@ TEST_F(Pipeline, DeterministicModeIsBitForBitRepeatable) {
   std::filesystem::remove_all(b);
 }
 
+TEST_F(Pipeline, DeterministicModeIsTheSameForAnyThreadCount) {
+  // The BA's and the tracing's parallel loops use fixed chunks summed in a fixed order: one
+  // worker thread, two, or more threads than cores give the same trajectory and map.
+  RunConfig cfg;
+  cfg.system.mapping_thread = false;
+  cfg.dataset.max_frames = 80;
+  std::string traj, map;
+  for (int threads : {1, 2, 5}) {
+    cfg.threads = threads;
+    const std::string out = tempDir("threads_" + std::to_string(threads));
+    runDataset(*dataset_, cfg, out, false);
+    const std::string t = readFile(out + "/trajectory.txt"), m = readFile(out + "/map.ply");
+    std::filesystem::remove_all(out);
+    ASSERT_FALSE(t.empty());
+    if (traj.empty()) {
+      traj = t;
+      map = m;
+      continue;
+    }
+    EXPECT_EQ(t, traj) << threads << " threads";
+    EXPECT_EQ(m, map) << threads << " threads";
+  }
+}
+
 TEST_F(Pipeline, DormantKeyframesChangeNothing) {
-  // Releasing the pyramids of keyframes outside every BA and rebuilding them from the stored
-  // image when they are used again must give the same trajectory as keeping them all.
+  // Releasing the pyramids and raw images of keyframes outside every BA and rebuilding them from
+  // the compressed image when they are used again must give the same trajectory as keeping them.
   RunConfig cfg;
   cfg.system.mapping_thread = false;
   cfg.dataset.max_frames = 120;
@@ -237,6 +262,13 @@ TEST_F(Pipeline, DormantKeyframesChangeNothing) {
   const std::string jk = readFile(keep + "/run.json"), jr = readFile(release + "/run.json");
   EXPECT_NE(jk.find("\"dormant_keyframes\": 0"), std::string::npos) << "nothing is released with dormant_after 0";
   EXPECT_EQ(jr.find("\"dormant_keyframes\": 0"), std::string::npos) << "some keyframes must have been released";
+  // Released: the dormant keyframes hold only their compressed image, less than the raw one.
+  const auto mem = nlohmann::json::parse(jr).at("memory").at("dormant_keyframes_mib");
+  EXPECT_EQ(mem.at("pyramid").get<double>(), 0.0);
+  EXPECT_EQ(mem.at("image").get<double>(), 0.0);
+  EXPECT_GT(mem.at("compact_image").get<double>(), 0.0);
+  const double dormant = nlohmann::json::parse(jr).at("dormant_keyframes").get<double>();
+  EXPECT_LT(mem.at("compact_image").get<double>() / dormant, 0.8 * 752 * 480 / (1024.0 * 1024.0)) << "compressed below the raw image";
   std::filesystem::remove_all(keep);
   std::filesystem::remove_all(release);
 }
@@ -316,8 +348,13 @@ std::string coveredCopy(const std::string& source, const std::string& name, cons
   const std::string ds = tempDir(name);
   fs::copy(source, ds, fs::copy_options::recursive);
   const std::vector<fs::path> own = sortedImages(ds);
-  const cv::Mat grey(480, 752, CV_8U, cv::Scalar(128));
-  for (size_t k = 70; k < 80; ++k) cv::imwrite(own[k].string(), grey);
+  // A hand over the lens: dark, with sensor noise (not a blank frame, which the stream skips).
+  cv::RNG rng(7);
+  for (size_t k = 70; k < 80; ++k) {
+    cv::Mat covered(480, 752, CV_8U);
+    rng.fill(covered, cv::RNG::NORMAL, 40, 3);
+    cv::imwrite(own[k].string(), covered);
+  }
   if (!after_gap_from.empty()) {
     const std::vector<fs::path> other = sortedImages(after_gap_from);
     for (size_t k = 80; k < own.size() && k < other.size(); ++k) fs::copy_file(other[k], own[k], fs::copy_options::overwrite_existing);

@@ -23,6 +23,12 @@ class ImagePyramid {
   ImagePyramid(const cv::Mat& image, int levels);
   int levels() const { return static_cast<int>(levels_.size()); }
   const PyramidLevel& level(int l) const { return levels_[static_cast<size_t>(l)]; }
+  /// Bytes held by all levels.
+  size_t bytes() const {
+    size_t n = 0;
+    for (const PyramidLevel& l : levels_) n += l.dI.capacity() * sizeof(Eigen::Vector3f) + l.grad_sq.capacity() * sizeof(float);
+    return n;
+  }
 
  private:
   std::vector<PyramidLevel> levels_;

@@ -28,12 +28,16 @@ struct FrameStreamOptions {
   bool photometric = true;    ///< apply the dataset's photometric calibration when it has one
   bool to_float = false;      ///< without photometric calibration, deliver CV_32F (0..255) anyway
   bool return_corrupt = false;  ///< deliver corrupt frames (flagged, empty image) instead of skipping them
+  /// A frame whose pixels all lie within this many grey levels (fully dark, saturated, a blank
+  /// from a dropped camera frame) has nothing to track: it is named and skipped like a corrupt
+  /// one. -1: off.
+  int blank_max_range = 2;
   UndistortOptions undistort;   ///< output camera; {} = the dataset's own request
 
   template <class V>
   void visit(V& v) {
     v("queue_capacity", queue_capacity); v("photometric", photometric); v("to_float", to_float);
-    v("return_corrupt", return_corrupt); v("undistort", undistort);
+    v("return_corrupt", return_corrupt); v("blank_max_range", blank_max_range); v("undistort", undistort);
   }
   void check() const;
 };

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "dsmloop/geometry/se3.h"
+#include "dsmloop/image/compact_image.h"
 #include "dsmloop/image/pyramid.h"
 #include "dsmloop/io/camera.h"
 
@@ -70,12 +71,26 @@ struct Keyframe {
   double exposure = 1.0;
   bool fixed = false;  ///< outside the optimisation window
   /// Pyramid of the keyframe's image. Released while the keyframe is dormant (outside the window
-  /// and not covisible for a while) and rebuilt from `image` when it is used again: the same
+  /// and not covisible for a while) and rebuilt from the image when it is used again: the same
   /// values, so results do not depend on when that happens.
   ImagePyramid pyramid;
-  cv::Mat image;          ///< the undistorted image as tracked (8-bit: 1 byte a pixel; float with photometric calibration)
+  /// The undistorted image as tracked (8-bit: 1 byte a pixel; float with photometric
+  /// calibration). Released too while dormant, once `compact_image` holds it.
+  cv::Mat image;
+  /// The image compressed losslessly, made when the keyframe leaves the window (shared with the
+  /// loop closer, which decodes it for a loop's direct re-measurement).
+  std::shared_ptr<const CompactImage> compact_image;
   size_t last_used = 0;   ///< map size when the keyframe was last in a BA
   bool dormant() const { return pyramid.levels() == 0; }
+  /// The image, decoded from `compact_image` when released.
+  cv::Mat imageOrDecoded() const { return image.empty() && compact_image ? compact_image->decode() : image; }
+  /// Bytes held by each part (what a keyframe costs: docs/reliability.md).
+  struct Memory {
+    size_t pyramid = 0, image = 0, compact_image = 0, points = 0, candidates = 0, corners = 0, other = 0;
+    size_t total() const { return pyramid + image + compact_image + points + candidates + corners + other; }
+    Memory& operator+=(const Memory& o);
+  };
+  Memory memory() const;
   std::vector<MapPoint> points;
   std::vector<CandidatePoint> candidates;
   std::vector<KeyframeCorner> corners;

@@ -19,21 +19,28 @@ struct RunConfig {
   /// Off by default: on realistic synthetic sequences it helped forwards and hurt backwards
   /// (docs/BENCHMARKS.md).
   bool photometric = false;
+  /// Worker threads of the parallel parts (the BA's linearisation, tracing; TBB), besides the
+  /// tracking, mapping and loop threads. 0: one per core. The deterministic mode gives the same
+  /// trajectory for every value (tested).
+  int threads = 0;
 
   template <class V>
   void visit(V& v) {
     v("dataset", dataset); v("system", system); v("realtime", realtime); v("queue_capacity", queue_capacity);
-    v("photometric", photometric);
+    v("photometric", photometric); v("threads", threads);
   }
   void check() const {
     dataset.check();
     system.check();
     requireOption(queue_capacity >= 1, "queue_capacity", "must be >= 1");
+    requireOption(threads >= 0 && threads <= 256, "threads", "must be in [0, 256] (0: one per core)");
   }
 };
 
 struct RunSummary {
   size_t frames = 0, frames_tracked = 0, keyframes = 0, points = 0;
+  size_t frames_processed = 0;  ///< fewer than `frames` when interrupted
+  int interrupt_signal = 0;     ///< SIGINT/SIGTERM that stopped the run early (util/interrupt.h), or 0
   int lost = 0, skipped = 0, dropped = 0;
   int relocalisations = 0;  ///< losses after which the old map was resumed
   int loops_accepted = 0;   ///< loop closures in the final map (0 with loops off)
@@ -49,7 +56,10 @@ struct RunSummary {
 };
 
 /// Runs on the dataset at `path` and writes into `out_dir` (created). Throws InputError on bad
-/// input. Shows a progress line when stdout is a terminal and `progress` is true.
+/// input. Shows a progress line when stdout is a terminal and `progress` is true. Inside an
+/// InterruptScope, a SIGINT/SIGTERM stops the run after the current frame: the results so far
+/// are written as usual, with `"interrupted": true` in run.json. Every file is written under a
+/// temporary name and renamed when complete.
 RunSummary runDataset(const std::string& path, const RunConfig& config, const std::string& out_dir,
                       bool progress = true);
 

@@ -47,5 +47,7 @@ class StageTimings {
 
 /// Peak resident memory of this process in MiB (from /proc/self/status VmHWM).
 double peakMemoryMiB();
+/// Resident memory of this process now, in MiB (VmRSS).
+double currentMemoryMiB();
 
 }  // namespace dsmloop

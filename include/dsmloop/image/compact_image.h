@@ -1,0 +1,33 @@
+#pragma once
+// A keyframe image kept compressed while nothing needs its pixels (a keyframe outside the
+// window and not reused for a while): lossless, so decode() gives back exactly the pixels that
+// went in and results do not depend on when a keyframe was compressed or woken again.
+#include <cstdint>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <vector>
+
+namespace dsmloop {
+
+class CompactImage {
+ public:
+  /// 8-bit single-channel images are stored as PNG (fast setting: Huffman coding of the
+  /// filtered rows, about half the raw size on camera images with noise, 5-10 ms for 1241x376);
+  /// other types (float irradiance) are kept as they are. Throws std::invalid_argument on an
+  /// empty image.
+  static std::shared_ptr<const CompactImage> encode(const cv::Mat& image);
+
+  /// The image, exactly as given to encode() (a new buffer for PNG; the kept Mat otherwise).
+  cv::Mat decode() const;
+  /// Bytes held (the encoded stream, or the raw image).
+  size_t bytes() const { return raw_.empty() ? png_.size() : raw_.total() * raw_.elemSize(); }
+  int width() const { return width_; }
+  int height() const { return height_; }
+
+ private:
+  std::vector<uint8_t> png_;
+  cv::Mat raw_;
+  int width_ = 0, height_ = 0;
+};
+
+}  // namespace dsmloop

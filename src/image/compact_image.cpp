@@ -1,0 +1,34 @@
+#include "dsmloop/image/compact_image.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <stdexcept>
+
+namespace dsmloop {
+
+std::shared_ptr<const CompactImage> CompactImage::encode(const cv::Mat& image) {
+  if (image.empty()) throw std::invalid_argument("CompactImage::encode: empty image");
+  auto c = std::make_shared<CompactImage>();
+  c->width_ = image.cols;
+  c->height_ = image.rows;
+  if (image.type() == CV_8UC1) {
+    // Level 1 with Huffman-only coding: as small as the slow settings on noisy images, 3-5x faster.
+    const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY};
+    if (cv::imencode(".png", image, c->png_, params)) {
+      c->png_.shrink_to_fit();
+      return c;
+    }
+    c->png_.clear();
+  }
+  c->raw_ = image.clone();
+  return c;
+}
+
+cv::Mat CompactImage::decode() const {
+  if (!raw_.empty()) return raw_;
+  cv::Mat out = cv::imdecode(png_, cv::IMREAD_UNCHANGED);
+  if (out.empty() || out.cols != width_ || out.rows != height_ || out.type() != CV_8UC1)
+    throw std::runtime_error("CompactImage::decode: the stored image does not decode");
+  return out;
+}
+
+}  // namespace dsmloop
