@@ -12,7 +12,7 @@ DS=${1:?usage: bench/repeat_bench.sh DATASET [N] [OUT_DIR] [CONFIG.yaml]}
 N=${2:-5}
 OUT=${3:-out/bench_repeat}
 CFG=${4:-}
-BIN=build/bin/dsmloop
+BIN=${DSMLOOP_BIN:-build/bin/dsmloop}
 if [ ! -e "$DS" ]; then echo "repeat_bench: $DS not found: skipped"; exit 0; fi
 mkdir -p "$OUT"
 cfg_args=()
