@@ -34,7 +34,9 @@ std::string lastLine(const fs::path& p) {
 }
 
 bool killedFromOutside(const RunStatus& s) {
-  return !s.timed_out && (s.signal == SIGKILL || s.signal == SIGTERM || s.signal == SIGINT || s.signal == SIGHUP);
+  // `dsmloop run` catches SIGINT/SIGTERM, writes what it has and exits 128 + signal.
+  const bool stopped = s.exit_code == 128 + SIGTERM || s.exit_code == 128 + SIGINT;
+  return !s.timed_out && (s.signal == SIGKILL || s.signal == SIGTERM || s.signal == SIGINT || s.signal == SIGHUP || stopped);
 }
 }  // namespace
 

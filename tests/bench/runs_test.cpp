@@ -60,6 +60,12 @@ TEST(RunRules, Resume) {
   EXPECT_TRUE(needsRun(o, 0, false));  // killed from outside (OOM killer, preemption)
   o = finished(), o.status.interrupted = true;
   EXPECT_TRUE(needsRun(o, 0, false));
+  o = finished(), o.status.exit_code = 143;  // `dsmloop run` caught a SIGTERM from outside and wrote what it had
+  EXPECT_TRUE(needsRun(o, 0, false));
+  o = finished(), o.status.exit_code = 130;  // a Ctrl-C
+  EXPECT_TRUE(needsRun(o, 0, false));
+  o = finished(), o.status.timed_out = true, o.status.timeout_s = 60, o.status.exit_code = 143;
+  EXPECT_FALSE(needsRun(o, 60, false));  // the harness's own timeout: a result
   o = finished(), o.status.timed_out = true, o.status.timeout_s = 60, o.status.signal = SIGTERM;
   EXPECT_FALSE(needsRun(o, 60, false));  // same limit: the same result
   EXPECT_TRUE(needsRun(o, 120, false));  // a longer limit
