@@ -22,9 +22,10 @@ JOBS=${DSMLOOP_JOBS:-2}
 
 # The threaded tests: the frame reader thread (FrameStream), the keyframe database's concurrent
 # reader and writer, the mapping thread's hand-off and hooks, the threaded pipeline (mapping
-# thread, with and without the loop closer's thread), and TBB's parallel loops in the renderer
-# and the window BA.
-TSAN_TESTS='^(FrameStream\.|KeyframeDatabase\.ConcurrentWriterAndReader|KeyframeHandoff\.|SystemHooks\.|Pipeline\.SlowMapper|LoopPipeline\.Threaded|SynthDataset\.SameSeedGivesByteIdenticalFilesWhateverTheThreads|PhotometricBA\.RefinesPoseAndDepthsOfRenderedKeyframes)'
+# thread, with and without the loop closer's thread), `dsmloop run` itself (threaded, loops on,
+# interrupted by SIGINT/SIGTERM, failing writes: RunFaults). TBB's parallel loops run in the
+# calling thread here (see below).
+TSAN_TESTS='^(FrameStream\.|KeyframeDatabase\.ConcurrentWriterAndReader|KeyframeHandoff\.|SystemHooks\.|Pipeline\.SlowMapper|LoopPipeline\.Threaded|RunFaults\.)'
 
 case "$MODE" in
   asan)
@@ -35,10 +36,10 @@ case "$MODE" in
     RUNNER=()
     ;;
   tsan)
-    FLAGS="-fsanitize=thread"
+    FLAGS="-fsanitize=thread -fno-omit-frame-pointer"
     TIMEOUT=${DSMLOOP_SAN_TIMEOUT:-6000}
     SELECT=(-R "$TSAN_TESTS")
-    TARGETS=(--target test_io test_place test_system test_synth test_mapping)  # the programs of TSAN_TESTS
+    TARGETS=(--target test_io test_place test_system test_app)  # the programs of TSAN_TESTS
     # TBB is not instrumented: TSan does not see the hand-offs inside libtbb (a task spawned to a
     # worker, the join), so every parallel loop with a worker thread is reported as a race on
     # TBB's own partitioner state. On one CPU TBB makes no worker threads (its default concurrency
@@ -56,10 +57,12 @@ BUILD_DIR=${DSMLOOP_SAN_BUILD_DIR:-build-$MODE}
 
 bash scripts/install_deps.sh
 if [ ! -f "$BUILD_DIR/CMakeCache.txt" ]; then
-  # -O1 -g: usable stack traces at a bearable speed; NDEBUG as in the Release build, so that the
-  # code checked is the code shipped.
+  # -O2 -g, as the Release build (with NDEBUG), so that the code checked is the code shipped: at
+  # -O1 Eigen's small fixed-size functions are not inlined and the suite took 3.7 h on 2 cores
+  # (the pipeline tests 15-30x slower than unsanitized); stack traces stay usable with the frame
+  # pointers kept.
   CXX=g++ cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g -DNDEBUG" \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g -DNDEBUG" \
     -DCMAKE_CXX_FLAGS="$FLAGS" -DCMAKE_EXE_LINKER_FLAGS="$FLAGS" \
     -DDSMLOOP_BUILD_BENCH=OFF -DDSMLOOP_TEST_TIMEOUT="$TIMEOUT"
 else
