@@ -14,10 +14,24 @@ set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g -DNDEBUG")
 option(DSMLOOP_NATIVE "Compile with -march=native" OFF)
 option(DSMLOOP_BUILD_TESTS "Build the test suite" ON)
 option(DSMLOOP_BUILD_BENCH "Build the benchmarks" ON)
+option(DSMLOOP_FUZZ "Build the libFuzzer targets (clang only; scripts/fuzz.sh)" OFF)
 if(DSMLOOP_NATIVE)
   add_compile_options(-march=native)
 endif()
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
+if(DSMLOOP_FUZZ)
+  # Everything (the project's code, not the system libraries) is built with coverage for libFuzzer,
+  # AddressSanitizer (leaks included) and UndefinedBehaviorSanitizer (every report fatal), with
+  # assertions on (Eigen's, libstdc++'s bounds checks).
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "DSMLOOP_FUZZ needs clang (CXX=clang++); see scripts/fuzz.sh")
+  endif()
+  set(CMAKE_CXX_FLAGS_RELEASE "-O1 -g")
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O1 -g")
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer -D_GLIBCXX_ASSERTIONS)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -86,6 +100,32 @@ foreach(m ${DSMLOOP_MODULES})
   target_link_libraries(dsmloop INTERFACE dsmloop_${m})
 endforeach()
 
+# The fuzz entry points (fuzz/fuzz_targets.h): linked into the libFuzzer binaries (DSMLOOP_FUZZ)
+# and into test_fuzz, which replays the kept corpus fuzz/corpus/<target>/.
+if(DSMLOOP_BUILD_TESTS OR DSMLOOP_FUZZ)
+  add_library(dsmloop_fuzz_targets STATIC ${PROJECT_SOURCE_DIR}/fuzz/fuzz_targets.cpp)
+  target_include_directories(dsmloop_fuzz_targets PUBLIC ${PROJECT_SOURCE_DIR}/fuzz)
+  target_link_libraries(dsmloop_fuzz_targets PUBLIC dsmloop_io dsmloop_place dsmloop_system)
+endif()
+if(DSMLOOP_FUZZ)
+  # fuzz_<target>: one binary per entry point (name:function).
+  foreach(t calib_yaml:calibYaml calib_kitti:calibKitti camera_txt:cameraTxt traj_tum:trajTum
+            traj_euroc:trajEuroc traj_kitti:trajKitti vocab:vocabulary zip:zip config:config image:image)
+    string(REPLACE ":" ";" tf ${t})
+    list(GET tf 0 name)
+    list(GET tf 1 fn)
+    add_executable(fuzz_${name} ${PROJECT_SOURCE_DIR}/fuzz/fuzz_main.cpp)
+    target_compile_definitions(fuzz_${name} PRIVATE DSMLOOP_FUZZ_FN=${fn})
+    target_link_libraries(fuzz_${name} PRIVATE dsmloop_fuzz_targets)
+    target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
+    set_target_properties(fuzz_${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/fuzz)
+  endforeach()
+  # The starting inputs of every target (fuzz/make_seeds.cpp).
+  add_executable(fuzz_make_seeds ${PROJECT_SOURCE_DIR}/fuzz/make_seeds.cpp)
+  target_link_libraries(fuzz_make_seeds PRIVATE dsmloop_fuzz_targets ZLIB::ZLIB)
+  set_target_properties(fuzz_make_seeds PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/fuzz)
+endif()
+
 # The command-line program: apps/dsmloop.cpp + one apps/cmd_<name>.cpp per subcommand.
 file(GLOB APP_SRCS CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/apps/*.cpp)
 add_executable(dsmloop_app ${APP_SRCS})
@@ -123,6 +163,12 @@ if(DSMLOOP_BUILD_TESTS)
       gtest_discover_tests(test_${m} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DSMLOOP_TEST_TIMEOUT})
     endif()
   endforeach()
+  # tests/fuzz: the fuzz entry points on every file of fuzz/corpus/<target>/ (no fuzzer needed).
+  add_executable(test_fuzz ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus_replay_test.cpp)
+  set_target_properties(test_fuzz PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
+  target_link_libraries(test_fuzz PRIVATE dsmloop_fuzz_targets GTest::gtest_main)
+  target_compile_definitions(test_fuzz PRIVATE DSMLOOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(test_fuzz DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endif()
 
 if(DSMLOOP_BUILD_BENCH)

@@ -42,6 +42,10 @@ std::vector<double> toVector(const YAML::Node& n, const std::string& source, con
   return out;
 }
 
+/// An image side read as a number: whole and within CameraCalibration::kMaxSide, so that the cast
+/// to int is defined (it is not for NaN or beyond int's range); the sign is left to check().
+bool wholeSide(double v) { return v == std::floor(v) && std::abs(v) <= CameraCalibration::kMaxSide; }
+
 std::vector<double> matrixData(const YAML::Node& n, const std::string& source, const std::string& key) {
   // Either {rows, cols, data: [...]} (EuRoC / OpenCV) or a flat list or a list of rows.
   std::vector<double> data;
@@ -98,7 +102,9 @@ CameraCalibration parseCalibrationYaml(const std::string& text_in, const std::st
       throw InputError(source, "missing key 'image_width' or 'image_height' (next to camera_matrix)");
     const double w = toDouble(root["image_width"], source, "image_width");
     const double h = toDouble(root["image_height"], source, "image_height");
-    if (w != std::floor(w) || h != std::floor(h)) throw InputError(source, "image size must be whole numbers");
+    if (!wholeSide(w) || !wholeSide(h))
+      throw InputError(source, "image size must be whole numbers of at most " +
+                                   std::to_string(CameraCalibration::kMaxSide) + " pixels");
     c.width = static_cast<int>(w);
     c.height = static_cast<int>(h);
     const auto K = matrixData(root["camera_matrix"], source, "camera_matrix");
@@ -109,8 +115,9 @@ CameraCalibration parseCalibrationYaml(const std::string& text_in, const std::st
     if (!root["intrinsics"]) throw InputError(source, "missing key 'intrinsics' ([fx, fy, cx, cy])");
     const auto res = toVector(root["resolution"], source, "resolution");
     if (res.size() != 2) throw InputError(source, "'resolution' must have 2 values (width, height)");
-    if (res[0] != std::floor(res[0]) || res[1] != std::floor(res[1]))
-      throw InputError(source, "'resolution' must be whole numbers");
+    if (!wholeSide(res[0]) || !wholeSide(res[1]))
+      throw InputError(source, "'resolution' must be whole numbers of at most " +
+                                   std::to_string(CameraCalibration::kMaxSide) + " pixels");
     c.width = static_cast<int>(res[0]);
     c.height = static_cast<int>(res[1]);
     const auto k = toVector(root["intrinsics"], source, "intrinsics");
@@ -202,8 +209,10 @@ std::string trim(const std::string& s) {
 }
 }  // namespace
 
-DsoCameraFile readDsoCameraTxt(const std::string& path) {
-  std::istringstream is(readTextFile(path));
+DsoCameraFile readDsoCameraTxt(const std::string& path) { return parseDsoCameraTxt(readTextFile(path), path); }
+
+DsoCameraFile parseDsoCameraTxt(const std::string& text, const std::string& path) {
+  std::istringstream is(text);
   std::string l1, l2, l3, l4;
   std::getline(is, l1);
   std::getline(is, l2);
@@ -254,10 +263,10 @@ DsoCameraFile readDsoCameraTxt(const std::string& path) {
   }
   std::vector<double> wh;
   if (!parseNumbers(l2, wh) || wh.size() != 2) throw InputError(path, "line 2: expected 'width height'");
+  if (!wholeSide(wh[0]) || !wholeSide(wh[1]) || wh[0] <= 0 || wh[1] <= 0)
+    throw InputError(path, "line 2: bad image size '" + l2 + "'");
   c.width = static_cast<int>(wh[0]);
   c.height = static_cast<int>(wh[1]);
-  if (c.width <= 0 || c.height <= 0 || wh[0] != c.width || wh[1] != c.height)
-    throw InputError(path, "line 2: bad image size '" + l2 + "'");
   c.fx = p[0], c.fy = p[1], c.cx = p[2], c.cy = p[3];
   // DSO's relative format: intrinsics as fractions of the image size, pixel (0,0) covering
   // [0,1]^2 -> shift by -0.5 to our pixel-centre convention.
@@ -286,12 +295,39 @@ DsoCameraFile readDsoCameraTxt(const std::string& path) {
   }
   if (!l4.empty()) {
     std::vector<double> o;
-    if (!parseNumbers(l4, o) || o.size() != 2 || o[0] <= 0 || o[1] <= 0)
+    if (!parseNumbers(l4, o) || o.size() != 2 || !wholeSide(o[0]) || !wholeSide(o[1]) || o[0] <= 0 || o[1] <= 0)
       throw InputError(path, "line 4: expected 'out_width out_height'");
     f.undistort.out_width = static_cast<int>(o[0]);
     f.undistort.out_height = static_cast<int>(o[1]);
   }
   return f;
+}
+
+// ---------------------------------------------------------------------------------------------
+// KITTI calib.txt
+
+std::vector<double> parseKittiProjection(const std::string& text, const std::string& key, const std::string& source) {
+  std::istringstream is(text);
+  std::string line;
+  for (size_t ln = 1; std::getline(is, line); ++ln) {
+    std::istringstream ls(line);
+    std::vector<std::string> cols;
+    for (std::string t; ls >> t;) cols.push_back(t);
+    if (cols.empty() || cols[0] != key + ":") continue;
+    if (cols.size() != 13)
+      throw InputError(source, "line " + std::to_string(ln) + ": " + key + " needs 12 numbers, got " +
+                                   std::to_string(cols.size() - 1));
+    std::vector<double> P;
+    for (size_t i = 1; i < cols.size(); ++i) {
+      char* end = nullptr;
+      const double v = std::strtod(cols[i].c_str(), &end);
+      if (end == cols[i].c_str() || *end != '\0' || !std::isfinite(v))
+        throw InputError(source, "line " + std::to_string(ln) + ": not a number '" + cols[i] + "'");
+      P.push_back(v);
+    }
+    return P;
+  }
+  throw InputError(source, "missing " + key + " (projection matrix of the camera)");
 }
 
 }  // namespace dsmloop

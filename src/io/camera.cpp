@@ -86,6 +86,9 @@ void CameraCalibration::check() const {
   auto fail = [&](const std::string& problem) { throw InputError(src, problem); };
   if (width <= 0 || height <= 0)
     fail("image size must be positive (got " + std::to_string(width) + "x" + std::to_string(height) + ")");
+  if (width > kMaxSide || height > kMaxSide)
+    fail("image size " + std::to_string(width) + "x" + std::to_string(height) + " is too large (at most " +
+         std::to_string(kMaxSide) + " pixels a side)");
   if (!std::isfinite(fx) || !std::isfinite(fy) || !std::isfinite(cx) || !std::isfinite(cy))
     fail("intrinsics are not finite numbers");
   if (fx <= 0 || fy <= 0) fail("focal lengths must be positive (fx " + fmtNum(fx) + ", fy " + fmtNum(fy) + ")");
@@ -227,6 +230,8 @@ Vec3 CameraCalibration::unprojectDistorted(const Vec2& uv) const {
 
 void UndistortOptions::check() const {
   requireOption(out_width >= 0 && out_height >= 0, "undistort.out_width/out_height", "must be >= 0");
+  requireOption(out_width <= CameraCalibration::kMaxSide && out_height <= CameraCalibration::kMaxSide,
+                "undistort.out_width/out_height", "must be <= " + std::to_string(CameraCalibration::kMaxSide));
   requireOption((out_width == 0) == (out_height == 0), "undistort.out_width/out_height",
                 "set both or neither");
   requireOption(alpha >= 0 && alpha <= 1, "undistort.alpha", "must be in [0, 1]");
@@ -272,6 +277,9 @@ Undistorter::Undistorter(const CameraCalibration& calib, const UndistortOptions&
     return;
   }
   identity_ = false;
+  if (W < 2 || H < 2)
+    throw InputError(calib.source, "undistortion needs an image of at least 2x2 pixels, got " + std::to_string(W) +
+                                       "x" + std::to_string(H));
 
   // Rectangle on the z = 1 plane: inner (every output pixel sees the input) and outer (every input
   // pixel is kept), from rays through densely sampled points of the input border.
@@ -329,6 +337,11 @@ Undistorter::Undistorter(const CameraCalibration& calib, const UndistortOptions&
     if (iter > 2000 || in_xmax <= in_xmin || in_ymax <= in_ymin)
       throw InputError(calib.source, "cannot find a valid undistorted image area (distortion too strong?)");
   }
+  // A distortion that folds back (no inverse over the image) can leave the rectangle empty or
+  // inverted, which would give a mirrored or infinite output camera.
+  if (!(std::isfinite(out_.fx) && std::isfinite(out_.fy) && std::isfinite(out_.cx) && std::isfinite(out_.cy) &&
+        out_.fx > 0 && out_.fy > 0))
+    throw InputError(calib.source, "cannot find a valid undistorted image area (distortion too strong?)");
 
   map_x_.create(H, W, CV_32F);
   map_y_.create(H, W, CV_32F);

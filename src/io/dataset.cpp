@@ -168,34 +168,6 @@ std::vector<std::string> listImages(const fs::path& dir) {
   return out;
 }
 
-cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& where, int width, int height) {
-  if (bytes.empty()) throw InputError(where, "image file is empty");
-  // libjpeg decodes a truncated JPEG with only a warning, filling the rest with grey: refuse a
-  // JPEG without its end-of-image marker (trailing padding allowed).
-  if (bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8) {
-    size_t n = bytes.size();
-    while (n > 2 && (bytes[n - 1] == 0x00 || bytes[n - 1] == '\n' || bytes[n - 1] == '\r' || bytes[n - 1] == ' ')) --n;
-    if (n < 4 || bytes[n - 2] != 0xFF || bytes[n - 1] != 0xD9)
-      throw InputError(where, "cannot decode image (truncated JPEG: no end-of-image marker)");
-  }
-  cv::Mat img;
-  try {
-    img = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
-  } catch (const cv::Exception&) {
-    throw InputError(where, "cannot decode image (corrupt?)");
-  }
-  if (img.empty()) throw InputError(where, "cannot decode image (corrupt or not an image)");
-  if (img.type() != CV_8UC1) {
-    cv::Mat g;
-    img.convertTo(g, CV_8U);
-    img = g;
-  }
-  if (img.cols != width || img.rows != height)
-    throw InputError(where, "image is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) +
-                                ", the calibration says " + std::to_string(width) + "x" + std::to_string(height));
-  return img;
-}
-
 cv::Mat readGreyImage(const std::string& file, int width, int height) {
   std::error_code ec;
   if (!fs::is_regular_file(file, ec)) throw InputError(file, "image file is missing");
@@ -242,6 +214,34 @@ bool looksLikeVideo(const fs::path& p) {
 }
 
 }  // namespace detail
+
+cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& where, int width, int height) {
+  if (bytes.empty()) throw InputError(where, "image file is empty");
+  // libjpeg decodes a truncated JPEG with only a warning, filling the rest with grey: refuse a
+  // JPEG without its end-of-image marker (trailing padding allowed).
+  if (bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8) {
+    size_t n = bytes.size();
+    while (n > 2 && (bytes[n - 1] == 0x00 || bytes[n - 1] == '\n' || bytes[n - 1] == '\r' || bytes[n - 1] == ' ')) --n;
+    if (n < 4 || bytes[n - 2] != 0xFF || bytes[n - 1] != 0xD9)
+      throw InputError(where, "cannot decode image (truncated JPEG: no end-of-image marker)");
+  }
+  cv::Mat img;
+  try {
+    img = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
+  } catch (const cv::Exception&) {
+    throw InputError(where, "cannot decode image (corrupt?)");
+  }
+  if (img.empty()) throw InputError(where, "cannot decode image (corrupt or not an image)");
+  if (img.type() != CV_8UC1) {
+    cv::Mat g;
+    img.convertTo(g, CV_8U);
+    img = g;
+  }
+  if (img.cols != width || img.rows != height)
+    throw InputError(where, "image is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) +
+                                ", the calibration says " + std::to_string(width) + "x" + std::to_string(height));
+  return img;
+}
 
 std::unique_ptr<Dataset> openDataset(const std::string& path_in, const DatasetOptions& options) {
   using namespace detail;

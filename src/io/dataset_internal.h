@@ -38,9 +38,8 @@ std::vector<std::string> splitComma(const std::string& s);
 std::vector<std::string> readLines(const std::string& path);
 
 /// Reads an image as 8-bit grey (colour converted), checks its size. Throws InputError naming it.
+/// (decodeGreyImage, dataset.h, does the same for encoded bytes.)
 cv::Mat readGreyImage(const std::string& file, int width, int height);
-/// The same for encoded bytes (`where` names them in messages).
-cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& where, int width, int height);
 
 /// Image files of a folder (png, jpg, jpeg, pgm, ppm, bmp, tif, tiff), sorted by name.
 std::vector<std::string> listImages(const fs::path& dir);

@@ -14,24 +14,9 @@ bool looksLikeKitti(const fs::path& p) {
 
 namespace {
 std::vector<double> readProjection(const fs::path& calib, const std::string& key) {
-  const auto lines = readLines(calib.string());
-  for (size_t ln = 0; ln < lines.size(); ++ln) {
-    const auto cols = splitWs(lines[ln]);
-    if (cols.empty() || cols[0] != key + ":") continue;
-    if (cols.size() != 13)
-      throw InputError(calib.string(), "line " + std::to_string(ln + 1) + ": " + key + " needs 12 numbers, got " +
-                                           std::to_string(cols.size() - 1));
-    std::vector<double> P;
-    for (size_t i = 1; i < cols.size(); ++i) {
-      char* end = nullptr;
-      const double v = std::strtod(cols[i].c_str(), &end);
-      if (end == cols[i].c_str() || *end != '\0' || !std::isfinite(v))
-        throw InputError(calib.string(), "line " + std::to_string(ln + 1) + ": not a number '" + cols[i] + "'");
-      P.push_back(v);
-    }
-    return P;
-  }
-  throw InputError(calib.string(), "missing " + key + " (projection matrix of the camera)");
+  std::string text;
+  for (const auto& l : readLines(calib.string())) text += l + '\n';
+  return parseKittiProjection(text, key, calib.string());
 }
 }  // namespace
 

@@ -92,7 +92,12 @@ std::string where(const std::string& path, size_t line_no) {
 }
 
 Quat checkedQuat(double w, double x, double y, double z, const std::string& at) {
-  const double n = std::sqrt(w * w + x * x + y * y + z * z);
+  double n = std::sqrt(w * w + x * x + y * y + z * z);
+  if (std::isinf(n)) {  // the squares of finite values like 1e200 overflow: scale by the largest first
+    const double m = std::max({std::abs(w), std::abs(x), std::abs(y), std::abs(z)});
+    w /= m, x /= m, y /= m, z /= m;
+    n = std::sqrt(w * w + x * x + y * y + z * z);
+  }
   if (!(n > 1e-6)) throw InputError(at, "quaternion has zero norm and cannot be normalised");
   return Quat(w / n, x / n, y / n, z / n);
 }
@@ -101,11 +106,7 @@ struct Lines {
   std::vector<std::pair<size_t, std::string>> data;  ///< (1-based line number, text)
 };
 
-Lines readDataLines(const std::string& path) {
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) throw InputError(path, "is a directory, not a trajectory file");
-  std::ifstream in(path);
-  if (!in) throw InputError(path, "cannot open trajectory file");
+Lines readDataLines(std::istream& in, const std::string& path) {
   Lines lines;
   std::string line;
   size_t no = 0;
@@ -117,6 +118,14 @@ Lines readDataLines(const std::string& path) {
   }
   if (in.bad()) throw InputError(path, "read error");
   return lines;
+}
+
+Lines readDataLines(const std::string& path) {
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) throw InputError(path, "is a directory, not a trajectory file");
+  std::ifstream in(path);
+  if (!in) throw InputError(path, "cannot open trajectory file");
+  return readDataLines(in, path);
 }
 
 void checkIncreasing(const Trajectory& traj, const std::string& at, bool allow_duplicates) {
@@ -259,9 +268,10 @@ Trajectory readTrajectory(const std::string& path, TrajectoryFormat format) {
   return readTrajectory(path, format, TrajectoryReadOptions{});
 }
 
-Trajectory readTrajectory(const std::string& path, TrajectoryFormat format, const TrajectoryReadOptions& options) {
+namespace {
+Trajectory parseLines(const Lines& lines, const std::string& path, TrajectoryFormat format,
+                      const TrajectoryReadOptions& options) {
   const bool dup = options.allow_duplicate_timestamps;
-  const Lines lines = readDataLines(path);
   if (format == TrajectoryFormat::Auto) format = detectFromLines(path, lines);
   Trajectory traj;
   switch (format) {
@@ -272,6 +282,17 @@ Trajectory readTrajectory(const std::string& path, TrajectoryFormat format, cons
   }
   if (traj.empty()) throw InputError(path, "trajectory file has no poses");
   return traj;
+}
+}  // namespace
+
+Trajectory readTrajectory(const std::string& path, TrajectoryFormat format, const TrajectoryReadOptions& options) {
+  return parseLines(readDataLines(path), path, format, options);
+}
+
+Trajectory parseTrajectory(const std::string& text, const std::string& source, TrajectoryFormat format,
+                           const TrajectoryReadOptions& options) {
+  std::istringstream in(text);
+  return parseLines(readDataLines(in, source), source, format, options);
 }
 
 void writeTrajectory(const std::string& path, const Trajectory& traj, TrajectoryFormat format) {

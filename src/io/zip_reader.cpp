@@ -73,11 +73,19 @@ std::vector<uint8_t> ZipReader::read(const std::string& name) const {
   const Entry& en = it->second;
   std::ifstream f(path_, std::ios::binary);
   if (!f) throw InputError(path_, "cannot open archive");
+  f.seekg(0, std::ios::end);
+  const uint64_t archive_size = static_cast<uint64_t>(f.tellg());
   uint8_t lh[30];
   f.seekg(en.local_offset);
   f.read(reinterpret_cast<char*>(lh), 30);
   if (!f || le32(lh) != 0x04034b50) throw InputError(where, "corrupt zip entry header");
-  f.seekg(en.local_offset + 30 + le16(lh + 26) + le16(lh + 28));
+  const uint64_t data_offset = en.local_offset + 30 + le16(lh + 26) + le16(lh + 28);
+  // Sizes come from the archive: check them before allocating (a few bytes can claim 4 GB).
+  if (data_offset > archive_size || en.compressed > archive_size - data_offset)
+    throw InputError(where, "truncated zip entry");
+  if (en.method == 8 && en.uncompressed / 1032 > en.compressed)  // deflate expands at most 1032:1
+    throw InputError(where, "corrupt zip entry (uncompressed size too large for its compressed size)");
+  f.seekg(data_offset);
   std::vector<uint8_t> comp(en.compressed);
   f.read(reinterpret_cast<char*>(comp.data()), static_cast<std::streamsize>(comp.size()));
   if (!f) throw InputError(where, "truncated zip entry");

@@ -365,7 +365,11 @@ void Vocabulary::save(const std::string& path) const {
 Vocabulary Vocabulary::load(const std::string& path) {
   std::ifstream f(path, std::ios::binary);
   if (!f) throw InputError(path, "cannot open vocabulary file");
-  std::vector<char> b((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  const std::vector<char> b((std::istreambuf_iterator<char>(f)), std::istreambuf_iterator<char>());
+  return fromBytes(b, path);
+}
+
+Vocabulary Vocabulary::fromBytes(const std::vector<char>& b, const std::string& path) {
   if (b.size() < 8 || std::memcmp(b.data(), kMagic, 8) != 0)
     throw InputError(path, "not a dsmloop vocabulary file (bad magic)");
   if (b.size() < kHeaderBytes)
@@ -408,7 +412,9 @@ Vocabulary Vocabulary::load(const std::string& path) {
                                  std::to_string(n.parent) + ")");
     if (i > 1 && n.parent < voc.nodes_[i - 1].parent)
       throw InputError(path, "corrupt vocabulary file (nodes not in breadth-first order)");
-    if (!std::isfinite(node_weight[i]) || node_weight[i] < 0)
+    // Weights are IDFs, log(N / n_w): 0 or at least ~1/N. A subnormal one would make the BoW
+    // normalisation 1 / sum overflow to infinity.
+    if (!(node_weight[i] == 0 || (std::isnormal(node_weight[i]) && node_weight[i] > 0)))
       throw InputError(path, "corrupt vocabulary file (bad weight at node " + std::to_string(i) + ")");
   }
   voc.finalizeStructure();

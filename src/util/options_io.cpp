@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <sstream>
 
 namespace dsmloop {
@@ -42,6 +43,11 @@ nlohmann::json yamlToJson(const YAML::Node& n, const std::string& where) {
     }
     case YAML::NodeType::Scalar: {
       const std::string s = n.Scalar();
+      try {
+        (void)nlohmann::json(s).dump();  // options are written back (config.yaml): text must be UTF-8
+      } catch (const nlohmann::json::exception&) {
+        throw InputError("option " + where + ": value is not valid UTF-8 text");
+      }
       if (n.Tag() == "!") return s;  // quoted string
       if (s == "true" || s == "True" || s == "yes") return true;
       if (s == "false" || s == "False" || s == "no") return false;
@@ -84,8 +90,17 @@ void emitYaml(const nlohmann::json& j, int indent, std::ostringstream& os) {
 
 nlohmann::json loadYamlFile(const std::string& path) {
   if (!std::filesystem::exists(path)) throw InputError(path, "file not found");
+  std::ifstream f(path, std::ios::binary);
+  if (!f) throw InputError(path, "cannot open file");
+  std::ostringstream ss;
+  ss << f.rdbuf();
+  if (f.bad()) throw InputError(path, "cannot read file");
+  return parseYaml(ss.str(), path);
+}
+
+nlohmann::json parseYaml(const std::string& text, const std::string& path) {
   try {
-    const YAML::Node root = YAML::LoadFile(path);
+    const YAML::Node root = YAML::Load(text);
     if (!root || root.IsNull()) return nlohmann::json::object();
     if (!root.IsMap()) throw InputError(path, "expected a YAML mapping at the top level");
     return yamlToJson(root, "");

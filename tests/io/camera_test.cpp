@@ -311,6 +311,91 @@ TEST(Undistorter, IdentityWithoutDistortionAndOutputSize) {
   EXPECT_THROW(Undistorter(c, bad), InputError);
 }
 
+// Found by fuzzing (fuzz/corpus/calib_yaml/regression-folding-radtan, camera_txt/regression-width-1):
+// a distortion without an inverse over the image (k1 = -1.25 folds the border back) or an image one
+// pixel wide gave an output camera with a zero, negative or infinite focal length.
+TEST(Undistorter, DegenerateOutputCameraIsAnInputError) {
+  CameraCalibration c;
+  c.width = 620, c.height = 481;
+  c.fx = 572.5, c.fy = 423.0, c.cx = 319.2, c.cy = 238.7;
+  c.model = DistortionModel::RadTan;
+  c.distortion = {-1.25, 0.06, 0.0002, -0.0001};
+  c.source = "folding.yaml";
+  for (const double alpha : {0.0, 1.0})
+    for (const int out_w : {0, 48}) {
+      UndistortOptions o;
+      o.alpha = alpha;
+      if (out_w) o.out_width = out_w, o.out_height = 32;
+      try {
+        const Undistorter u(c, o);
+        EXPECT_TRUE(std::isfinite(u.output().fx) && u.output().fx > 0 && std::isfinite(u.output().fy) &&
+                    u.output().fy > 0)
+            << "alpha " << alpha << " fx " << u.output().fx << " fy " << u.output().fy;
+      } catch (const InputError& e) {
+        EXPECT_NE(std::string(e.what()).find("folding.yaml"), std::string::npos) << e.what();
+      }
+    }
+  c = eurocCam();
+  c.width = 1;
+  try {
+    Undistorter u(c, {});
+    ADD_FAILURE() << "a 1-pixel-wide image was undistorted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("2x2"), std::string::npos) << e.what();
+  }
+}
+
+// Found by fuzzing (fuzz/corpus/camera_txt/regression-*, calib_yaml/regression-huge-size): image
+// sizes beyond int's range (1e22, inf, nan) were cast to int, which is undefined behaviour.
+TEST(CalibrationText, ImageSizesOutOfRangeAreInputErrors) {
+  auto dsoError = [](const std::string& text) {
+    try {
+      parseDsoCameraTxt(text, "camera.txt");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(dsoError("300 300 160 120 0\n1.2e22 240\n").find("line 2"), std::string::npos);
+  EXPECT_NE(dsoError("300 300 160 120 0\n320 nan\n").find("line 2"), std::string::npos);
+  EXPECT_NE(dsoError("300 300 160 120 0\n320 240\ncrop\ninf 240\n").find("line 4"), std::string::npos);
+  EXPECT_NE(dsoError("300 300 160 120 0\n320 240\ncrop\n2.1e9 240\n").find("line 4"), std::string::npos);
+  EXPECT_EQ(dsoError("300 300 160 120 0\n320 240\ncrop\n160 120\n"), "");
+  for (const char* yaml : {"resolution: [2.14748e+11, 480]\nintrinsics: [1, 1, 1, 1]\n",
+                           "image_width: 1e300\nimage_height: 480\ncamera_matrix: [1, 0, 1, 0, 1, 1, 0, 0, 1]\n"}) {
+    try {
+      parseCalibrationYaml(yaml, "huge.yaml");
+      ADD_FAILURE() << "accepted " << yaml;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("at most 32768"), std::string::npos) << e.what();
+    }
+  }
+  CameraCalibration c = eurocCam();
+  c.width = 40000;
+  EXPECT_THROW(c.check(), InputError);
+  UndistortOptions o;
+  o.out_width = o.out_height = 40000;
+  EXPECT_THROW(o.check(), InputError);
+}
+
+TEST(CalibrationText, KittiProjection) {
+  const std::string text = "P0: 7 0 6 0 0 7 1 0 0 0 1 0\nP1: 7 0 6 -3.8 0 7 1 0 0 0 1 0\nP2: 1 2 3\n";
+  const auto P1 = parseKittiProjection(text, "P1", "calib.txt");
+  ASSERT_EQ(P1.size(), 12u);
+  EXPECT_EQ(P1[3], -3.8);
+  auto error = [&](const std::string& t, const std::string& key) {
+    try {
+      parseKittiProjection(t, key, "calib.txt");
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error(text, "P2").find("calib.txt: line 3: P2 needs 12 numbers, got 3"), std::string::npos) << error(text, "P2");
+  EXPECT_NE(error(text, "P3").find("missing P3"), std::string::npos);
+  EXPECT_NE(error("P0: 7 0 6 0 0 7 1 0 0 0 1 nan\n", "P0").find("not a number 'nan'"), std::string::npos);
+}
+
 TEST(CalibrationYaml, ReadsEurocSensorYaml) {
   const fs::path d = tempDir("yaml");
   writeFile(d / "sensor.yaml",

@@ -515,6 +515,27 @@ TEST(TumVoReader, ImagesZip) {
   expectInputError([&] { zr.read("b.png"); }, {"b.png", "no such entry"});
 }
 
+// Found by fuzzing (fuzz/corpus/zip/regression-*): the sizes of an entry come from the archive and
+// were allocated before anything was read, so ~100 bytes could ask for 2-4 GB.
+TEST(TumVoReader, ZipEntrySizesAreCheckedBeforeAllocating) {
+  TempDir d("zipsizes");
+  auto patched = [](bool compress, uint32_t compressed, uint32_t uncompressed) {
+    std::string z = zipArchive({{"a.png", std::string(100, 'x')}}, compress);
+    const size_t cd = z.find("PK\x01\x02");
+    for (int k = 0; k < 4; ++k) {
+      z[cd + 20 + k] = char((compressed >> (8 * k)) & 0xff);
+      z[cd + 24 + k] = char((uncompressed >> (8 * k)) & 0xff);
+    }
+    return z;
+  };
+  writeFile(d.path() / "big.zip", patched(false, 0xfffffff0u, 0xfffffff0u));
+  expectInputError([&] { ZipReader((d.path() / "big.zip").string()).read("a.png"); }, {"big.zip:a.png", "truncated"});
+  const std::string small = zipArchive({{"a.png", std::string(100, 'x')}}, true);
+  const uint32_t comp = static_cast<uint32_t>(small.size() - 2 * 5 - 30 - 46 - 22);  // payload bytes of the one entry
+  writeFile(d.path() / "bomb.zip", patched(true, comp, 0xfffffff0u));
+  expectInputError([&] { ZipReader((d.path() / "bomb.zip").string()).read("a.png"); }, {"bomb.zip:a.png", "too large"});
+}
+
 // ---------------------------------------------------------------------------------------------
 // Folder and video
 

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -56,6 +57,27 @@ void expectSamePoses(const Trajectory& a, const Trajectory& b, double tol) {
   ASSERT_EQ(a.size(), b.size());
   for (size_t i = 0; i < a.size(); ++i) {
     EXPECT_LE((a.T_world_cam[i].matrix() - b.T_world_cam[i].matrix()).norm(), tol) << "pose " << i;
+  }
+}
+
+// Found by fuzzing (fuzz/corpus/traj_tum/regression-huge-quaternion): the squares of finite
+// components like 1e308 overflowed, and the pose got a zero quaternion instead of an error or a
+// rotation.
+TEST(TrajectoryText, HugeQuaternionComponentsGiveAUnitRotation) {
+  const Trajectory tum = parseTrajectory("1.0 0 0 0 0 0 1e308 -0.331e308\n", "huge.txt", TrajectoryFormat::Tum);
+  ASSERT_EQ(tum.size(), 1u);
+  const Quat q = tum.T_world_cam[0].quat();
+  EXPECT_NEAR(q.norm(), 1.0, 1e-12);
+  EXPECT_NEAR(q.z() / q.w(), 1.0 / -0.331, 1e-12);
+  const Trajectory euroc = parseTrajectory("100,1,2,3,1e300,0,0,1e300\n", "huge.csv", TrajectoryFormat::Euroc);
+  EXPECT_NEAR(euroc.T_world_cam[0].quat().norm(), 1.0, 1e-12);
+  EXPECT_NEAR(euroc.T_world_cam[0].quat().z(), std::sqrt(0.5), 1e-12);
+  // Text and file readers agree, and errors name the source and the line.
+  try {
+    parseTrajectory("1.0 0 0 0 0 0 0 1\n2.0 0 0 0 0 0 0\n", "text.txt");
+    ADD_FAILURE() << "7 columns accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("text.txt:2"), std::string::npos) << e.what();
   }
 }
 

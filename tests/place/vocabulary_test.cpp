@@ -5,6 +5,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <unistd.h>
 
 #include "dsmloop/place/vocabulary.h"
@@ -226,6 +227,13 @@ TEST(Vocabulary, MalformedTreeWithValidChecksumRefused) {
   const float nan = std::nanf("");
   std::memcpy(b.data() + nodes_at + 36, &nan, 4);  // weight of node 1
   EXPECT_NE(withChecksum(b).find("weight"), std::string::npos);
+  // Found by fuzzing (fuzz/corpus/vocab/regression-subnormal-weight): a subnormal weight passed, and
+  // the BoW normalisation 1 / sum overflowed to an infinite weight.
+  for (const float w : {1e-44f, -1.0f, std::numeric_limits<float>::infinity()}) {
+    b = good;
+    std::memcpy(b.data() + nodes_at + 36, &w, 4);
+    EXPECT_NE(withChecksum(b).find("weight"), std::string::npos) << w;
+  }
   b = good;
   setU32(b, 16, 1);  // L = 1 but the tree is deeper
   EXPECT_NE(withChecksum(b).find("deeper"), std::string::npos);

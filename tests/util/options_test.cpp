@@ -60,5 +60,24 @@ TEST(Options, BadValuesAreRejected) {
   EXPECT_THROW(loadOptionsFile(writeTemp("levels: [1, 2\n"), o), InputError);
 }
 
+// Found by fuzzing (fuzz/corpus/config/regression-*): a string option that is not UTF-8 was
+// accepted, and writing the configuration back (--print-config, config.yaml) then threw a JSON
+// type error.
+TEST(Options, TextMustBeUtf8) {
+  Outer o;
+  try {
+    optionsFromJson(parseYaml("name: a\xe8z\n", "bad.yaml"), o);
+    ADD_FAILURE() << "accepted";
+  } catch (const InputError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("bad.yaml"), std::string::npos) << m;
+    EXPECT_NE(m.find("name"), std::string::npos) << m;
+    EXPECT_NE(m.find("UTF-8"), std::string::npos) << m;
+  }
+  optionsFromJson(parseYaml("name: \"caf\xc3\xa9\"\n", "good.yaml"), o);
+  EXPECT_EQ(o.name, "caf\xc3\xa9");
+  EXPECT_NO_THROW(jsonToYaml(optionsToJson(o)));
+}
+
 }  // namespace
 }  // namespace dsmloop

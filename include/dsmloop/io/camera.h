@@ -41,6 +41,7 @@ struct PinholeCamera {
 
 /// The calibration of an input camera as read from a dataset.
 struct CameraCalibration {
+  static constexpr int kMaxSide = 32768;  ///< largest image side a calibration may give
   int width = 0, height = 0;
   double fx = 0, fy = 0, cx = 0, cy = 0;
   DistortionModel model = DistortionModel::None;
@@ -87,6 +88,12 @@ struct DsoCameraFile {
   UndistortOptions undistort;  ///< output size (line 4) and alpha (crop 0 / full 1)
 };
 DsoCameraFile readDsoCameraTxt(const std::string& path);
+/// The same for the text of a camera.txt; `source` names it in error messages.
+DsoCameraFile parseDsoCameraTxt(const std::string& text, const std::string& source);
+
+/// The projection matrix `key` ("P0".."P3") of a KITTI odometry calib.txt text ("P0: " and 12
+/// numbers a line), row-major 3x4. Throws InputError naming `source` when it is missing or bad.
+std::vector<double> parseKittiProjection(const std::string& text, const std::string& key, const std::string& source);
 
 /// Precomputes the remap once; undistort() is then one cv::remap per image.
 class Undistorter {

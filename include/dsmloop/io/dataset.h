@@ -79,6 +79,11 @@ class Dataset {
 /// calibration, and empty, duplicated or decreasing timestamps.
 std::unique_ptr<Dataset> openDataset(const std::string& path, const DatasetOptions& options = {});
 
+/// Decodes an encoded image (PNG, JPEG, PGM, ...) as 8-bit grey, colour converted, as the datasets
+/// read their frames. Throws InputError naming `where` when it is empty, truncated, corrupt, or not
+/// `width` x `height`.
+cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& where, int width, int height);
+
 /// Reads only the ground truth of a dataset folder (for `eval --gt DATASET`), expressed for
 /// `camera`. Throws InputError when the folder has none.
 Trajectory readDatasetGroundTruth(const std::string& path, int camera = 0);

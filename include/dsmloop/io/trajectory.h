@@ -47,6 +47,10 @@ struct TrajectoryReadOptions {
 /// readTrajectory with options.
 Trajectory readTrajectory(const std::string& path, TrajectoryFormat format, const TrajectoryReadOptions& options);
 
+/// readTrajectory on the text of a trajectory file; `source` names it in error messages.
+Trajectory parseTrajectory(const std::string& text, const std::string& source,
+                           TrajectoryFormat format = TrajectoryFormat::Auto, const TrajectoryReadOptions& options = {});
+
 /// Writes a trajectory; TUM timestamps in seconds with 9 decimals. Throws InputError on I/O failure.
 void writeTrajectory(const std::string& path, const Trajectory& traj, TrajectoryFormat format);
 

@@ -67,6 +67,8 @@ class Vocabulary {
   /// Reads a vocabulary file; throws InputError naming the file for a missing, truncated, corrupt
   /// (checksum) or wrong-version file.
   static Vocabulary load(const std::string& path);
+  /// The same for the bytes of a vocabulary file; `source` names them in error messages.
+  static Vocabulary fromBytes(const std::vector<char>& bytes, const std::string& source);
   /// Writes the vocabulary; throws InputError on I/O failure.
   void save(const std::string& path) const;
 

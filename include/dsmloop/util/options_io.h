@@ -108,6 +108,8 @@ void optionsFromJson(const nlohmann::json& j, T& options) {
 
 /// Reads a YAML file into JSON. Throws InputError naming the file on any problem.
 nlohmann::json loadYamlFile(const std::string& path);
+/// The same for YAML text; `source` names it in error messages.
+nlohmann::json parseYaml(const std::string& text, const std::string& source);
 /// Renders JSON as YAML text (block style).
 std::string jsonToYaml(const nlohmann::json& j);
 
