@@ -40,6 +40,29 @@ void invariant(bool ok, const std::string& what) {
 // depend on the size).
 constexpr int kMaxOutW = 48, kMaxOutH = 32;
 
+/// The undistorter of a camera and output, or null when it is refused (InputError). The maps cost
+/// far more than parsing, and most mutations of a file leave its camera as it was: the undistorters
+/// of the recent cameras are kept (by the exact numbers), so that the runs spend their time on new
+/// inputs.
+std::shared_ptr<const Undistorter> cachedUndistorter(const CameraCalibration& c, const UndistortOptions& o) {
+  static std::map<std::string, std::shared_ptr<const Undistorter>> cache;
+  std::string key;
+  auto add = [&](const auto& v) { key.append(reinterpret_cast<const char*>(&v), sizeof v); };
+  add(c.width), add(c.height), add(c.fx), add(c.fy), add(c.cx), add(c.cy), add(c.model);
+  for (double d : c.distortion) add(d);
+  add(c.distortion.size()), add(o.out_width), add(o.out_height), add(o.alpha);
+  auto it = cache.find(key);
+  if (it != cache.end()) return it->second;
+  if (cache.size() >= 256) cache.clear();
+  std::shared_ptr<const Undistorter> made;
+  try {
+    made = std::make_shared<const Undistorter>(c, o);
+  } catch (const InputError&) {
+  }
+  cache.emplace(key, made);
+  return made;
+}
+
 /// What the program does with a calibration that passed check(): the undistortion maps, a few
 /// rays through the distortion model and back, and (for small inputs) one image undistorted.
 void useCamera(const CameraCalibration& c, UndistortOptions o) {
@@ -54,7 +77,9 @@ void useCamera(const CameraCalibration& c, UndistortOptions o) {
     o.out_width = std::min(out_w, kMaxOutW);
     o.out_height = std::min(out_h, kMaxOutH);
   }
-  const Undistorter u(c, o);
+  const std::shared_ptr<const Undistorter> made = cachedUndistorter(c, o);
+  if (!made) return;
+  const Undistorter& u = *made;
   const PinholeCamera& out = u.output();
   invariant(out.width > 0 && out.height > 0, "undistorted camera without pixels");
   invariant(u.isIdentity() || (std::isfinite(out.fx) && std::isfinite(out.fy) && out.fx > 0 && out.fy > 0),
@@ -308,24 +333,10 @@ int image(const uint8_t* data, size_t size) {
       case 2: o.out_width = std::min(2 * w, 128), o.out_height = std::min(2 * h, 128); break;
       case 3: o.out_width = 17, o.out_height = 13; break;
     }
-    // The maps cost far more than decoding a small image, and most mutations change only the
-    // image bytes: keep the undistorters of recent camera headers (the calibration targets fuzz
-    // their construction). A header whose camera is refused is remembered as refused.
-    static std::map<std::string, std::shared_ptr<const Undistorter>> cache;
-    const std::string key = std::string(reinterpret_cast<const char*>(data), kHeader) + std::to_string(w) + "x" +
-                            std::to_string(h);
-    auto it = cache.find(key);
-    if (it == cache.end()) {
-      if (cache.size() >= 256) cache.clear();
-      std::shared_ptr<const Undistorter> made;
-      try {
-        made = std::make_shared<const Undistorter>(c, o);
-      } catch (const InputError&) {
-      }
-      it = cache.emplace(key, std::move(made)).first;
-    }
-    if (!it->second) return 0;
-    const Undistorter& u = *it->second;
+    // Most mutations change only the image bytes: the undistorter of the header's camera is kept.
+    const std::shared_ptr<const Undistorter> made = cachedUndistorter(c, o);
+    if (!made) return 0;
+    const Undistorter& u = *made;
     const cv::Mat out = u.undistort(img);
     invariant(out.cols == u.output().width && out.rows == u.output().height, "undistorted image of the wrong size");
     cv::Mat f;

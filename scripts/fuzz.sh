@@ -13,6 +13,7 @@
 #                         build-fuzz/corpus-shared/TARGET/, which `merge` never takes from: nothing
 #                         derived from the shared data enters the repository.
 #   FUZZ_JOBS=N           build jobs (default 2); the fuzzing itself always uses one process.
+#   FUZZ_BUILD=0          do not build (use the binaries in build-fuzz/fuzz/ as they are).
 #   FUZZ_ARGS="..."       extra libFuzzer arguments.
 # Prints, per target: executions, seconds, executions per second, new corpus inputs and findings.
 set -euo pipefail
@@ -31,6 +32,7 @@ max_len() {  # bytes per input: room for every seed, small enough to keep execut
 }
 
 build() {
+  [ "${FUZZ_BUILD:-1}" = 0 ] && return 0
   if [ ! -f "$BUILD/CMakeCache.txt" ]; then
     CC=clang CXX=clang++ cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
       -DDSMLOOP_FUZZ=ON -DDSMLOOP_BUILD_TESTS=OFF -DDSMLOOP_BUILD_BENCH=OFF >/dev/null

@@ -35,6 +35,11 @@ double toDouble(const YAML::Node& n, const std::string& source, const std::strin
   return v;
 }
 
+std::string toText(const YAML::Node& n, const std::string& source, const std::string& key) {
+  if (!n.IsScalar()) throw InputError(source, "'" + key + "' must be a name");
+  return n.Scalar();
+}
+
 std::vector<double> toVector(const YAML::Node& n, const std::string& source, const std::string& key) {
   if (!n.IsSequence()) throw InputError(source, "'" + key + "' must be a list of numbers");
   std::vector<double> out;
@@ -127,16 +132,18 @@ CameraCalibration parseCalibrationYaml(const std::string& text_in, const std::st
   }
 
   std::string camera_model = "pinhole";
-  if (root["camera_model"]) camera_model = root["camera_model"].as<std::string>();
+  if (root["camera_model"]) camera_model = toText(root["camera_model"], source, "camera_model");
   for (const char* key : {"distortion_coefficients", "distortion_coeffs"}) {
     if (!root[key]) continue;
     const YAML::Node& d = root[key];
     c.distortion = d.IsMap() ? matrixData(d, source, key) : toVector(d, source, key);
     break;
   }
+  const bool has_model = static_cast<bool>(root["distortion_model"]);
+  const std::string distortion_model = has_model ? toText(root["distortion_model"], source, "distortion_model") : "";
   try {
-    if (root["distortion_model"]) {
-      c.model = parseDistortionModel(root["distortion_model"].as<std::string>());
+    if (has_model) {
+      c.model = parseDistortionModel(distortion_model);
     } else if (camera_model == "fisheye" || camera_model == "equidistant") {
       c.model = DistortionModel::Equidistant;
     } else if (camera_model == "fov" || camera_model == "atan") {

@@ -493,6 +493,12 @@ TEST(CalibrationYaml, BadFilesNameTheFileAndProblem) {
   expectBad("model.yaml", "resolution: [640, 480]\nintrinsics: [1, 2, 3, 4]\ndistortion_model: magic\n", "magic");
   expectBad("syntax.yaml", "resolution: [640, 480\nintrinsics: {\n", "YAML");
   expectBad("tbs.yaml", "resolution: [640, 480]\nintrinsics: [1, 2, 3, 4]\nT_BS: [1, 2, 3]\n", "T_BS");
+  // Found by fuzzing (fuzz/corpus/calib_yaml/regression-model-list): a list where a name belongs
+  // escaped as yaml-cpp's own exception instead of an InputError.
+  expectBad("modellist.yaml", "resolution: [640, 480]\nintrinsics: [1, 2, 3, 4]\ndistortion_model: [-0.25, 0.06]\n",
+            "'distortion_model' must be a name");
+  expectBad("cameramap.yaml", "resolution: [640, 480]\nintrinsics: [1, 2, 3, 4]\ncamera_model: {a: 1}\n",
+            "'camera_model' must be a name");
   EXPECT_THROW(readCalibrationYaml((d / "missing.yaml").string()), InputError);
   fs::remove_all(d);
 }
