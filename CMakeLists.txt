@@ -26,8 +26,10 @@ if(DSMLOOP_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "DSMLOOP_FUZZ needs clang (CXX=clang++); see scripts/fuzz.sh")
   endif()
-  set(CMAKE_CXX_FLAGS_RELEASE "-O1 -g")
-  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O1 -g")
+  # -O2 (not -O1): Eigen's small fixed-size code must be inlined, or the coverage callbacks in its
+  # many tiny functions make the camera models ~5x slower. No -DNDEBUG.
+  set(CMAKE_CXX_FLAGS_RELEASE "-O2 -g")
+  set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g")
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
                       -fno-omit-frame-pointer -D_GLIBCXX_ASSERTIONS)
   add_link_options(-fsanitize=address,undefined)
@@ -168,7 +170,7 @@ if(DSMLOOP_BUILD_TESTS)
   set_target_properties(test_fuzz PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   target_link_libraries(test_fuzz PRIVATE dsmloop_fuzz_targets GTest::gtest_main)
   target_compile_definitions(test_fuzz PRIVATE DSMLOOP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-  gtest_discover_tests(test_fuzz DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  gtest_discover_tests(test_fuzz DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT ${DSMLOOP_TEST_TIMEOUT})
 endif()
 
 if(DSMLOOP_BUILD_BENCH)
