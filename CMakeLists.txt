@@ -30,8 +30,12 @@ if(DSMLOOP_FUZZ)
   # many tiny functions make the camera models ~5x slower. No -DNDEBUG.
   set(CMAKE_CXX_FLAGS_RELEASE "-O2 -g")
   set(CMAKE_CXX_FLAGS_RELWITHDEBINFO "-O2 -g")
+  # EIGEN_NO_DEBUG: without it every coefficient access of Eigen's fixed-size code is a bounds
+  # assertion, and libFuzzer's comparison tracing of those took half the time of the calibration
+  # targets (perf); our code indexes them with constants, and AddressSanitizer still catches an
+  # access outside an object.
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
-                      -fno-omit-frame-pointer -D_GLIBCXX_ASSERTIONS)
+                      -fno-omit-frame-pointer -D_GLIBCXX_ASSERTIONS -DEIGEN_NO_DEBUG)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
