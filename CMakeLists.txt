@@ -22,7 +22,7 @@ add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 if(DSMLOOP_FUZZ)
   # Everything (the project's code, not the system libraries) is built with coverage for libFuzzer,
   # AddressSanitizer (leaks included) and UndefinedBehaviorSanitizer (every report fatal), with
-  # assertions on (Eigen's, libstdc++'s bounds checks).
+  # libstdc++'s assertions on (bounds checks).
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "DSMLOOP_FUZZ needs clang (CXX=clang++); see scripts/fuzz.sh")
   endif()
