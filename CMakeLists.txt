@@ -37,6 +37,11 @@ if(DSMLOOP_FUZZ)
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
                       -fno-omit-frame-pointer -D_GLIBCXX_ASSERTIONS -DEIGEN_NO_DEBUG)
   add_link_options(-fsanitize=address,undefined)
+  # The camera models' numeric code (Newton iterations of the distortions' inverse, 1600 border
+  # rays per undistorter) without libFuzzer's comparison tracing, which took half of each
+  # calibration execution (perf): edge coverage stays, the parsers keep the tracing.
+  set_source_files_properties(${PROJECT_SOURCE_DIR}/src/io/camera.cpp PROPERTIES COMPILE_OPTIONS
+                              "-fno-sanitize-coverage=trace-cmp")
 endif()
 
 find_program(CCACHE_PROGRAM ccache)

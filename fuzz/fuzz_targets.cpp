@@ -166,10 +166,12 @@ int calibYaml(const uint8_t* data, size_t size) {
   try {
     const CameraCalibration c = parseCalibrationYaml(asText(data, size), "fuzz.yaml");
     invariant(c.source == "fuzz.yaml", "calibration without its source");
-    useCamera(c, {});
-    UndistortOptions full;
-    full.alpha = 1;
-    useCamera(c, full);
+    // The crop (alpha 0) or the full view (alpha 1), by the parity of the input's size: building
+    // the undistorter is most of an execution (1600 rays of the border through the distortion's
+    // inverse), and both share that part.
+    UndistortOptions o;
+    o.alpha = (size & 1) ? 1.0 : 0.0;
+    useCamera(c, o);
   } catch (const InputError&) {
   }
   return 0;

@@ -412,9 +412,11 @@ Vocabulary Vocabulary::fromBytes(const std::vector<char>& b, const std::string& 
                                  std::to_string(n.parent) + ")");
     if (i > 1 && n.parent < voc.nodes_[i - 1].parent)
       throw InputError(path, "corrupt vocabulary file (nodes not in breadth-first order)");
-    // Weights are IDFs, log(N / n_w): 0 or at least ~1/N. A subnormal one would make the BoW
-    // normalisation 1 / sum overflow to infinity.
-    if (!(node_weight[i] == 0 || (std::isnormal(node_weight[i]) && node_weight[i] > 0)))
+    // Weights are IDFs, log(N / n_w) with N <= 2^32 training images (train() refuses more): 0 or
+    // within [log(2^32 / (2^32 - 1)), log(2^32)] = [2.3e-10, 22.2]. A tiny one made the BoW
+    // normalisation 1 / sum overflow, a huge one (1.7e38) the sum itself: infinite or NaN scores.
+    constexpr float kMinWeight = 1e-10f, kMaxWeight = 23.f;
+    if (!(node_weight[i] == 0 || (node_weight[i] >= kMinWeight && node_weight[i] <= kMaxWeight)))
       throw InputError(path, "corrupt vocabulary file (bad weight at node " + std::to_string(i) + ")");
   }
   voc.finalizeStructure();

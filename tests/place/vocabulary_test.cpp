@@ -227,9 +227,11 @@ TEST(Vocabulary, MalformedTreeWithValidChecksumRefused) {
   const float nan = std::nanf("");
   std::memcpy(b.data() + nodes_at + 36, &nan, 4);  // weight of node 1
   EXPECT_NE(withChecksum(b).find("weight"), std::string::npos);
-  // Found by fuzzing (fuzz/corpus/vocab/regression-subnormal-weight): a subnormal weight passed, and
-  // the BoW normalisation 1 / sum overflowed to an infinite weight.
-  for (const float w : {1e-44f, -1.0f, std::numeric_limits<float>::infinity()}) {
+  // Found by fuzzing (fuzz/corpus/vocab/regression-subnormal-weight, regression-huge-weight): a
+  // subnormal weight passed, and the BoW normalisation 1 / sum overflowed to an infinite weight; a
+  // huge one (1.7e38) made the sum itself infinite and the BoW weights NaN. An IDF of at most 2^32
+  // images is 0 or in [2.3e-10, 22.2].
+  for (const float w : {1e-44f, 1e-20f, -1.0f, 1.7e38f, 30.f, std::numeric_limits<float>::infinity()}) {
     b = good;
     std::memcpy(b.data() + nodes_at + 36, &w, 4);
     EXPECT_NE(withChecksum(b).find("weight"), std::string::npos) << w;

@@ -60,6 +60,47 @@ TEST(Options, BadValuesAreRejected) {
   EXPECT_THROW(loadOptionsFile(writeTemp("levels: [1, 2\n"), o), InputError);
 }
 
+// Found by fuzzing (fuzz/corpus/config/regression-huge-integer): a number beyond an option's type
+// (queue_capacity: 2555...5, read as the double 2.6e90) was converted to int, which is undefined
+// behaviour, and became some value; a fraction given to an integer option was cut silently.
+TEST(Options, NumbersMustFitTheOptionsType) {
+  struct Numbers {
+    int i = 1;
+    uint32_t u = 1;
+    float f = 1;
+    double d = 1;
+    std::vector<int> list{1};
+    template <class V>
+    void visit(V& v) { v("i", i); v("u", u); v("f", f); v("d", d); v("list", list); }
+    void check() const {}
+  };
+  auto error = [](const std::string& yaml) {
+    Numbers n;
+    try {
+      optionsFromJson(parseYaml(yaml, "n.yaml"), n);
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  for (const char* bad : {"i: 2555555555555555555555555555555555555555\n", "i: 2147483648\n", "i: -2147483649\n",
+                          "i: 2.5\n", "i: 1e300\n", "u: -1\n", "u: 4294967296\n", "f: 1e300\n",
+                          "list: [1, 3000000000]\n", "list: [0.5]\n"}) {
+    const std::string e = error(bad);
+    EXPECT_NE(e.find("out of range"), std::string::npos) << bad << " -> '" << e << "'";
+  }
+  EXPECT_NE(error("i: 2.5\n").find("option i"), std::string::npos);
+  Numbers n;
+  optionsFromJson(parseYaml("i: -2147483648\nu: 4294967295\nf: 3e38\nd: 1e300\nlist: [2147483647, -3]\n", "n.yaml"), n);
+  EXPECT_EQ(n.i, INT32_MIN);
+  EXPECT_EQ(n.u, 4294967295u);
+  EXPECT_FLOAT_EQ(n.f, 3e38f);
+  EXPECT_EQ(n.d, 1e300);
+  EXPECT_EQ(n.list, (std::vector<int>{2147483647, -3}));
+  optionsFromJson(parseYaml("i: 7.0\n", "n.yaml"), n);  // a whole number written with a point
+  EXPECT_EQ(n.i, 7);
+}
+
 // Found by fuzzing (fuzz/corpus/config/regression-*): a string option that is not UTF-8 was
 // accepted, and writing the configuration back (--print-config, config.yaml) then threw a JSON
 // type error.

@@ -2,6 +2,9 @@
 // Reading and writing option structs (see options.h) as JSON and YAML.
 // Unknown keys in a file are an error (a typo must not be silently ignored).
 #include <nlohmann/json.hpp>
+#include <cmath>
+#include <cstdint>
+#include <limits>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -11,6 +14,28 @@
 namespace dsmloop {
 
 namespace detail {
+/// Whether the JSON number `v` is representable as F: a whole number in range for an integer F, a
+/// finite number within range for a floating-point F (converting one that is not is undefined
+/// behaviour; a fuzzed config found `queue_capacity: 2555...5`).
+template <class F>
+bool numberFits(const nlohmann::json& v) {
+  static_assert(std::is_arithmetic_v<F> && !std::is_same_v<F, bool>);
+  using L = std::numeric_limits<F>;
+  if constexpr (std::is_integral_v<F>) {
+    if (v.is_number_unsigned()) return v.get<uint64_t>() <= static_cast<uint64_t>(L::max());
+    if (v.is_number_integer()) {
+      const int64_t x = v.get<int64_t>();
+      if (x < 0) return std::is_signed_v<F> && x >= static_cast<int64_t>(L::min());
+      return static_cast<uint64_t>(x) <= static_cast<uint64_t>(L::max());
+    }
+    const double d = v.get<double>();  // min is 0 or a power of two, max + 1 one: both exact
+    return d == std::floor(d) && d >= static_cast<double>(L::min()) && d < static_cast<double>(L::max()) + 1.0;
+  } else {
+    const double d = v.get<double>();
+    return std::isfinite(d) && std::abs(d) <= static_cast<double>(L::max());
+  }
+}
+
 struct ToJsonVisitor {
   nlohmann::json& j;
   template <class F>
@@ -44,6 +69,19 @@ struct FromJsonVisitor {
           if (!value.is_boolean()) throw InputError("option " + full + ": expected true or false");
         } else if constexpr (std::is_arithmetic_v<F>) {
           if (!value.is_number()) throw InputError("option " + full + ": expected a number");
+          if (!numberFits<F>(value))
+            throw InputError("option " + full + ": " + value.dump() + " is out of range" +
+                             (std::is_integral_v<F> ? " or not a whole number" : ""));
+        } else if constexpr (requires { typename F::value_type; } &&
+                             std::is_arithmetic_v<typename F::value_type> &&
+                             !std::is_same_v<typename F::value_type, char>) {
+          using E = typename F::value_type;  // a list of numbers
+          if constexpr (!std::is_same_v<E, bool>)
+            if (value.is_array())
+              for (const nlohmann::json& e : value)
+                if (e.is_number() && !numberFits<E>(e))
+                  throw InputError("option " + full + ": " + e.dump() + " is out of range" +
+                                   (std::is_integral_v<E> ? " or not a whole number" : ""));
         }
         field = value.get<F>();
       } catch (const nlohmann::json::exception&) {
