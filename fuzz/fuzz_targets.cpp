@@ -289,20 +289,14 @@ int image(const uint8_t* data, size_t size) {
   const uint8_t sel = data[0];
   auto s = [&](int i) { return static_cast<int8_t>(data[i]) / 127.0; };  // in [-1, 1]
   const std::vector<uint8_t> bytes(data + kHeader, data + size);
-  // The dataset knows the size from the calibration and checks the decoded image against it;
-  // here the calibration is made for the image, so probe its size first.
-  cv::Mat probe;
   try {
-    probe = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
-  } catch (const cv::Exception&) {
-  }
-  const int w = probe.empty() ? 16 : probe.cols, h = probe.empty() ? 12 : probe.rows;
-  probe.release();
-  try {
-    const cv::Mat img = decodeGreyImage(bytes, "fuzz.img", w, h);
-    invariant(img.type() == CV_8UC1 && img.cols == w && img.rows == h,
-              "decoded image of type " + std::to_string(img.type()) + " and size " + std::to_string(img.cols) + "x" +
-                  std::to_string(img.rows) + ", expected 8-bit grey " + std::to_string(w) + "x" + std::to_string(h));
+    // The dataset checks the decoded size against the calibration's; here the calibration is made
+    // for the image (0 x 0: any size).
+    const cv::Mat img = decodeGreyImage(bytes, "fuzz.img", 0, 0);
+    const int w = img.cols, h = img.rows;
+    invariant(img.type() == CV_8UC1 && w > 0 && h > 0,
+              "decoded image of type " + std::to_string(img.type()) + " and size " + std::to_string(w) + "x" +
+                  std::to_string(h) + ", expected 8-bit grey");
     if (static_cast<int64_t>(w) * h > 128 * 128) return 0;  // max_len bounds the bytes, not the pixels
     CameraCalibration c;
     c.width = w;

@@ -40,7 +40,8 @@ int zip(const uint8_t* data, size_t size);
 /// Run configuration YAML -> RunConfig (unknown keys, types, ranges), and the written config
 /// (--print-config, config.yaml) read back to the same options.
 int config(const uint8_t* data, size_t size);
-/// Image path: 1 byte of camera model + 8 bytes of distortion, then encoded image bytes ->
+/// Image path: 1 byte of camera model + 8 bytes of distortion, then encoded image bytes (any
+/// format: those frames are not read from must be refused) ->
 /// decodeGreyImage -> undistortion into a pinhole camera (8-bit and float).
 int image(const uint8_t* data, size_t size);
 

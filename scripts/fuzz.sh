@@ -71,8 +71,9 @@ run() {  # run target $1 for $2 executions
   fi
   local art="$BUILD/artifacts/$t" log="$BUILD/logs/$t.log"
   mkdir -p "$out" "$art" "$BUILD/logs" "fuzz/corpus/$t"
-  local before
+  local before stamp="$BUILD/logs/$t.start"
   before=$(find "$out" -type f | wc -l)
+  touch "$stamp"  # findings are the artifacts written by this run
   local dict=()
   [ -f "fuzz/dict/$t.dict" ] && dict=(-dict="fuzz/dict/$t.dict")
   echo "== $t: $runs runs (log $log)"
@@ -86,13 +87,13 @@ run() {  # run target $1 for $2 executions
   execs=$(grep -o 'stat::number_of_executed_units: *[0-9]*' "$log" | grep -o '[0-9]*$' | tail -1)
   execs=${execs:-0}
   new=$(( $(find "$out" -type f | wc -l) - before ))
-  findings=$(find "$art" -type f \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' -o -name 'oom-*' \
+  findings=$(find "$art" -type f -newer "$stamp" \( -name 'crash-*' -o -name 'leak-*' -o -name 'timeout-*' -o -name 'oom-*' \
     -o -name 'slow-unit-*' \) | wc -l)
   printf '%-12s executions %10s  seconds %6s  exec/s %7s  new inputs %4s  findings %s (exit %s)\n' "$t" "$execs" \
     "$secs" "$((execs / (secs > 0 ? secs : 1)))" "$new" "$findings" "$rc"
   if [ "$rc" != 0 ]; then
     grep -m1 -E 'ERROR: |SUMMARY: |Assertion|runtime error' "$log" || true
-    ls "$art"
+    find "$art" -type f -newer "$stamp" -printf '%f\n'
   fi
   return "$rc"
 }

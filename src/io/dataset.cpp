@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "dataset_internal.h"
+#include "dsmloop/io/image_header.h"
 #include "dsmloop/util/error.h"
 #include "dsmloop/util/options.h"
 
@@ -217,6 +218,14 @@ bool looksLikeVideo(const fs::path& p) {
 
 cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& where, int width, int height) {
   if (bytes.empty()) throw InputError(where, "image file is empty");
+  // The header first (image_header.h): a format frames are not read from, or a size other than
+  // the calibration's, is refused before a decoder allocates what the header claims.
+  ImageHeader header;
+  std::string problem;
+  if (!readImageHeader(bytes, header, problem)) throw InputError(where, problem);
+  if ((width > 0 || height > 0) && (header.width != width || header.height != height))
+    throw InputError(where, "image is " + std::to_string(header.width) + "x" + std::to_string(header.height) +
+                                ", the calibration says " + std::to_string(width) + "x" + std::to_string(height));
   // libjpeg decodes a truncated JPEG with only a warning, filling the rest with grey: refuse a
   // JPEG without its end-of-image marker (trailing padding allowed).
   if (bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8) {
@@ -232,12 +241,23 @@ cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& wh
     throw InputError(where, "cannot decode image (corrupt?)");
   }
   if (img.empty()) throw InputError(where, "cannot decode image (corrupt or not an image)");
-  if (img.type() != CV_8UC1) {
+  // IMREAD_GRAYSCALE gives 8-bit grey for the usual formats (16-bit divided by 256), but some
+  // decoders ignore it: Radiance HDR came back as 3 channels (found by fuzzing).
+  if (img.channels() == 3 || img.channels() == 4) {
     cv::Mat g;
-    img.convertTo(g, CV_8U);
+    cv::cvtColor(img, g, img.channels() == 3 ? cv::COLOR_BGR2GRAY : cv::COLOR_BGRA2GRAY);
     img = g;
+  } else if (img.channels() != 1) {
+    throw InputError(where, "image has " + std::to_string(img.channels()) + " channels (expected grey or colour)");
   }
-  if (img.cols != width || img.rows != height)
+  if (img.depth() == CV_16U) {
+    cv::Mat g;
+    img.convertTo(g, CV_8U, 1.0 / 256.0);
+    img = g;
+  } else if (img.depth() != CV_8U) {
+    throw InputError(where, "image has floating-point or signed pixels (an HDR image?): convert it to 8 or 16 bits");
+  }
+  if ((width > 0 || height > 0) && (img.cols != width || img.rows != height))
     throw InputError(where, "image is " + std::to_string(img.cols) + "x" + std::to_string(img.rows) +
                                 ", the calibration says " + std::to_string(width) + "x" + std::to_string(height));
   return img;

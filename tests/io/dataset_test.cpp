@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 #include <zlib.h>
@@ -534,6 +535,33 @@ TEST(TumVoReader, ZipEntrySizesAreCheckedBeforeAllocating) {
   const uint32_t comp = static_cast<uint32_t>(small.size() - 2 * 5 - 30 - 46 - 22);  // payload bytes of the one entry
   writeFile(d.path() / "bomb.zip", patched(true, comp, 0xfffffff0u));
   expectInputError([&] { ZipReader((d.path() / "bomb.zip").string()).read("a.png"); }, {"bomb.zip:a.png", "too large"});
+}
+
+// Found by fuzzing (fuzz/corpus/image/regression-hdr-colour, regression-exr-huge-attribute): OpenCV
+// decodes whatever format the bytes' signature names, whatever the file's name: a Radiance HDR came
+// back in colour (a frame of the wrong type), an OpenEXR header of 547 bytes asked for 1.9 GB.
+// Frames are decoded from PNG, JPEG, PNM, BMP and TIFF only, always as 8-bit grey.
+TEST(DecodeGreyImage, EveryDecodedImageIsEightBitGreyOfASupportedFormat) {
+  auto encode = [](const std::string& ext, const cv::Mat& m) {
+    std::vector<uint8_t> b;
+    EXPECT_TRUE(cv::imencode(ext, m, b)) << ext;
+    return b;
+  };
+  const cv::Mat colour(12, 16, CV_8UC3, cv::Scalar(10, 20, 30));
+  for (const char* ext : {".png", ".jpg", ".pgm", ".ppm", ".bmp", ".tiff"}) {
+    const cv::Mat g = decodeGreyImage(encode(ext, colour), std::string("c") + ext, 16, 12);
+    EXPECT_EQ(g.type(), CV_8UC1) << ext;
+    EXPECT_EQ(g.size(), cv::Size(16, 12)) << ext;
+  }
+  const cv::Mat deep(12, 16, CV_16U, cv::Scalar(100 * 256 + 7));
+  const cv::Mat d = decodeGreyImage(encode(".png", deep), "deep.png", 0, 0);  // 0 x 0: any size
+  ASSERT_EQ(d.type(), CV_8UC1);
+  EXPECT_EQ(d.at<uint8_t>(3, 4), 100);
+  expectInputError([&] { decodeGreyImage(encode(".png", colour), "c.png", 15, 12); }, {"c.png", "16x12"});
+  const cv::Mat hdr(12, 16, CV_32FC3, cv::Scalar(0.2, 0.5, 0.8));
+  expectInputError([&] { decodeGreyImage(encode(".hdr", hdr), "a.png", 16, 12); }, {"a.png", "supported format"});
+  const std::vector<uint8_t> exr = {0x76, 0x2f, 0x31, 0x01, 0x02, 0, 0, 0, 'c', 'h', 'a', 'n', 'n', 'e', 'l', 's', 0};
+  expectInputError([&] { decodeGreyImage(exr, "b.png", 16, 12); }, {"b.png", "supported format"});
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -63,17 +63,18 @@ TEST(Options, BadValuesAreRejected) {
 // Found by fuzzing (fuzz/corpus/config/regression-huge-integer): a number beyond an option's type
 // (queue_capacity: 2555...5, read as the double 2.6e90) was converted to int, which is undefined
 // behaviour, and became some value; a fraction given to an integer option was cut silently.
+struct Numbers {
+  int i = 1;
+  uint32_t u = 1;
+  float f = 1;
+  double d = 1;
+  std::vector<int> list{1};
+  template <class V>
+  void visit(V& v) { v("i", i); v("u", u); v("f", f); v("d", d); v("list", list); }
+  void check() const {}
+};
+
 TEST(Options, NumbersMustFitTheOptionsType) {
-  struct Numbers {
-    int i = 1;
-    uint32_t u = 1;
-    float f = 1;
-    double d = 1;
-    std::vector<int> list{1};
-    template <class V>
-    void visit(V& v) { v("i", i); v("u", u); v("f", f); v("d", d); v("list", list); }
-    void check() const {}
-  };
   auto error = [](const std::string& yaml) {
     Numbers n;
     try {

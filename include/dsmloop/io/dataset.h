@@ -79,9 +79,10 @@ class Dataset {
 /// calibration, and empty, duplicated or decreasing timestamps.
 std::unique_ptr<Dataset> openDataset(const std::string& path, const DatasetOptions& options = {});
 
-/// Decodes an encoded image (PNG, JPEG, PGM, ...) as 8-bit grey, colour converted, as the datasets
-/// read their frames. Throws InputError naming `where` when it is empty, truncated, corrupt, or not
-/// `width` x `height`.
+/// Decodes an encoded image (PNG, JPEG, PNM, BMP or TIFF; other formats are refused) as 8-bit grey,
+/// colour converted, 16-bit divided by 256, as the datasets read their frames. Throws InputError
+/// naming `where` when it is empty, truncated, corrupt, of another format, or not `width` x `height`
+/// (0 x 0: any size).
 cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& where, int width, int height);
 
 /// Reads only the ground truth of a dataset folder (for `eval --gt DATASET`), expressed for
