@@ -83,7 +83,8 @@ bool pnm(const Reader& r, ImageHeader& h, std::string& problem) {
       break;
     }
     size_t digits = 0;
-    while (at < r.b.size() && std::isdigit(r.b[at]) && out <= kMaxSide) out = out * 10 + (r.b[at++] - '0'), ++digits;
+    for (; at < r.b.size() && std::isdigit(r.b[at]); ++at, ++digits)
+      if (out <= kMaxSide) out = out * 10 + (r.b[at] - '0');  // beyond: kept above the limit
     if (digits == 0) {
       problem = "corrupt PNM header (no image size)";
       return false;
@@ -110,8 +111,8 @@ bool bmp(const Reader& r, ImageHeader& h, std::string& problem) {
     return false;
   }
   const int64_t w = static_cast<int32_t>(r.u32(18)), ht = static_cast<int32_t>(r.u32(22));  // negative: top-down
-  h.width = static_cast<int>(std::min(std::llabs(w), kMaxSide + 1));
-  h.height = static_cast<int>(std::min(std::llabs(ht), kMaxSide + 1));
+  h.width = static_cast<int>(std::min<int64_t>(w < 0 ? -w : w, kMaxSide + 1));
+  h.height = static_cast<int>(std::min<int64_t>(ht < 0 ? -ht : ht, kMaxSide + 1));
   return true;
 }
 
@@ -187,7 +188,7 @@ bool readImageHeader(const std::vector<uint8_t>& bytes, ImageHeader& header, std
     ok = bytes.size() >= 8 && tiff(r, header, problem);
     if (bytes.size() < 8) problem = "corrupt TIFF header (truncated)";
   } else {
-    problem = "not an image of a supported format (frames are read from PNG, JPEG, PNM, BMP or TIFF)";
+    problem = "corrupt or not an image of a supported format (frames are read from PNG, JPEG, PNM, BMP or TIFF)";
     return false;
   }
   if (ok && (header.width <= 0 || header.height <= 0)) {

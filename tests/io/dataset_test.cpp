@@ -547,9 +547,10 @@ TEST(DecodeGreyImage, EveryDecodedImageIsEightBitGreyOfASupportedFormat) {
     EXPECT_TRUE(cv::imencode(ext, m, b)) << ext;
     return b;
   };
-  const cv::Mat colour(12, 16, CV_8UC3, cv::Scalar(10, 20, 30));
+  const cv::Mat colour(12, 16, CV_8UC3, cv::Scalar(10, 20, 30)), grey(12, 16, CV_8UC1, cv::Scalar(40));
   for (const char* ext : {".png", ".jpg", ".pgm", ".ppm", ".bmp", ".tiff"}) {
-    const cv::Mat g = decodeGreyImage(encode(ext, colour), std::string("c") + ext, 16, 12);
+    const cv::Mat& m = std::string(ext) == ".pgm" ? grey : colour;  // PGM is grey only
+    const cv::Mat g = decodeGreyImage(encode(ext, m), std::string("c") + ext, 16, 12);
     EXPECT_EQ(g.type(), CV_8UC1) << ext;
     EXPECT_EQ(g.size(), cv::Size(16, 12)) << ext;
   }

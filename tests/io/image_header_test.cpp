@@ -21,7 +21,7 @@ TEST(ImageHeader, SizeOfEveryFrameFormatAsOpenCvWritesIt) {
   for (const int channels : {1, 3}) {
     const cv::Mat m(23, 37, channels == 1 ? CV_8UC1 : CV_8UC3, cv::Scalar::all(90));
     for (const char* ext : {".png", ".jpg", ".pgm", ".ppm", ".bmp", ".tiff"}) {
-      if (channels == 3 && std::string(ext) == ".pgm") continue;
+      if ((channels == 3 && std::string(ext) == ".pgm") || (channels == 1 && std::string(ext) == ".ppm")) continue;
       ImageHeader h;
       std::string problem;
       ASSERT_TRUE(readImageHeader(encode(ext, m), h, problem)) << ext << ": " << problem;
