@@ -222,7 +222,7 @@ cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& wh
   // the calibration's, is refused before a decoder allocates what the header claims.
   ImageHeader header;
   std::string problem;
-  if (!readImageHeader(bytes, header, problem)) throw InputError(where, problem);
+  if (!readImageHeader(bytes, header, problem)) throw InputError(where, "cannot decode image (" + problem + ")");
   if ((width > 0 || height > 0) && (header.width != width || header.height != height))
     throw InputError(where, "image is " + std::to_string(header.width) + "x" + std::to_string(header.height) +
                                 ", the calibration says " + std::to_string(width) + "x" + std::to_string(height));

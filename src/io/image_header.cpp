@@ -188,7 +188,7 @@ bool readImageHeader(const std::vector<uint8_t>& bytes, ImageHeader& header, std
     ok = bytes.size() >= 8 && tiff(r, header, problem);
     if (bytes.size() < 8) problem = "corrupt TIFF header (truncated)";
   } else {
-    problem = "corrupt or not an image of a supported format (frames are read from PNG, JPEG, PNM, BMP or TIFF)";
+    problem = "corrupt, or not a supported format: frames are read from PNG, JPEG, PNM, BMP or TIFF";
     return false;
   }
   if (ok && (header.width <= 0 || header.height <= 0)) {
