@@ -228,7 +228,7 @@ cv::Mat decodeGreyImage(const std::vector<uint8_t>& bytes, const std::string& wh
                                 ", the calibration says " + std::to_string(width) + "x" + std::to_string(height));
   // libjpeg decodes a truncated JPEG with only a warning, filling the rest with grey: refuse a
   // JPEG without its end-of-image marker (trailing padding allowed).
-  if (bytes.size() >= 2 && bytes[0] == 0xFF && bytes[1] == 0xD8) {
+  if (header.format == "JPEG") {
     size_t n = bytes.size();
     while (n > 2 && (bytes[n - 1] == 0x00 || bytes[n - 1] == '\n' || bytes[n - 1] == '\r' || bytes[n - 1] == ' ')) --n;
     if (n < 4 || bytes[n - 2] != 0xFF || bytes[n - 1] != 0xD9)

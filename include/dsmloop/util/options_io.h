@@ -36,6 +36,14 @@ bool numberFits(const nlohmann::json& v) {
   }
 }
 
+/// Throws InputError naming option `full` when the number `v` does not fit F (numberFits).
+template <class F>
+void requireFits(const nlohmann::json& v, const std::string& full) {
+  if (!numberFits<F>(v))
+    throw InputError("option " + full + ": " + v.dump() + " is out of range" +
+                     (std::is_integral_v<F> ? " or not a whole number" : ""));
+}
+
 struct ToJsonVisitor {
   nlohmann::json& j;
   template <class F>
@@ -69,9 +77,7 @@ struct FromJsonVisitor {
           if (!value.is_boolean()) throw InputError("option " + full + ": expected true or false");
         } else if constexpr (std::is_arithmetic_v<F>) {
           if (!value.is_number()) throw InputError("option " + full + ": expected a number");
-          if (!numberFits<F>(value))
-            throw InputError("option " + full + ": " + value.dump() + " is out of range" +
-                             (std::is_integral_v<F> ? " or not a whole number" : ""));
+          requireFits<F>(value, full);
         } else if constexpr (requires { typename F::value_type; } &&
                              std::is_arithmetic_v<typename F::value_type> &&
                              !std::is_same_v<typename F::value_type, char>) {
@@ -79,9 +85,7 @@ struct FromJsonVisitor {
           if constexpr (!std::is_same_v<E, bool>)
             if (value.is_array())
               for (const nlohmann::json& e : value)
-                if (e.is_number() && !numberFits<E>(e))
-                  throw InputError("option " + full + ": " + e.dump() + " is out of range" +
-                                   (std::is_integral_v<E> ? " or not a whole number" : ""));
+                if (e.is_number()) requireFits<E>(e, full);
         }
         field = value.get<F>();
       } catch (const nlohmann::json::exception&) {
