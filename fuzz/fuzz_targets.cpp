@@ -15,6 +15,7 @@
 #include <map>
 #include <memory>
 #include <stdexcept>
+#include <unordered_set>
 
 #include "dsmloop/io/camera.h"
 #include "dsmloop/io/dataset.h"
@@ -265,8 +266,17 @@ int config(const uint8_t* data, size_t size) {
   } catch (const InputError&) {
     return 0;
   }
-  // What --print-config and config.yaml write must read back to the same options.
+  // What --print-config and config.yaml write must read back to the same options. Writing and
+  // reading back the whole configuration (every option, ~10 KB of YAML) costs several times the
+  // parse, and most accepted mutations give options already checked (a comment, a space, the same
+  // number spelled otherwise): the round trip is a function of the options alone, so each distinct
+  // set of options is checked once (by its written JSON's hash; a crash input replayed on its own
+  // is always checked).
   const nlohmann::json j = optionsToJson(cfg);
+  static std::unordered_set<size_t> checked;
+  const size_t key = std::hash<std::string>{}(j.dump());
+  if (checked.count(key)) return 0;
+  if (checked.size() >= 4000000) checked.clear();
   std::string yaml;
   try {
     yaml = jsonToYaml(j);
@@ -280,6 +290,7 @@ int config(const uint8_t* data, size_t size) {
     invariant(false, std::string("written configuration does not read back: ") + e.what() + "\n" + yaml);
   }
   invariant(optionsToJson(again) == j, "written configuration reads back different:\n" + yaml);
+  checked.insert(key);
   return 0;
 }
 
