@@ -105,6 +105,18 @@ dsmloop_module(frontend DEPS util geometry io image place mapping)
 dsmloop_module(loop     DEPS util geometry place mapping frontend Ceres::ceres)
 dsmloop_module(system   DEPS util geometry io image frontend mapping place loop eval TBB::tbb)
 dsmloop_module(bench    DEPS util io eval)  # benchmark harness: suites, runs, reports (nothing depends on it but the app)
+# The viewer (docs/view.md): scene files, the page (three.js from Debian's libjs-three, inlined at
+# run time) and its localhost server (cpp-httplib). The page's own HTML and script are compiled in.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+dsmloop_module(view     DEPS util geometry io eval PkgConfig::HTTPLIB)
+file(READ ${PROJECT_SOURCE_DIR}/src/view/assets/viewer.html DSMLOOP_VIEWER_HTML)
+file(READ ${PROJECT_SOURCE_DIR}/src/view/assets/viewer.js DSMLOOP_VIEWER_JS)
+configure_file(${PROJECT_SOURCE_DIR}/src/view/assets/view_assets.cpp.in ${PROJECT_BINARY_DIR}/generated/view_assets.cpp @ONLY)
+target_sources(dsmloop_view PRIVATE ${PROJECT_BINARY_DIR}/generated/view_assets.cpp)
+target_include_directories(dsmloop_view PRIVATE ${PROJECT_SOURCE_DIR}/src/view)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+             ${PROJECT_SOURCE_DIR}/src/view/assets/viewer.html ${PROJECT_SOURCE_DIR}/src/view/assets/viewer.js)
 
 add_library(dsmloop INTERFACE)
 foreach(m ${DSMLOOP_MODULES})

@@ -11,6 +11,8 @@ PACKAGES=(
   python3-numpy python3-matplotlib
   visp-images-data
   parallel
+  libcpp-httplib-dev libjs-three  # the viewer's server and three.js (docs/view.md)
+  chromium                         # the viewer's test in a real (headless) browser
 )
 
 missing=()

@@ -205,6 +205,11 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   nlohmann::json j;
   j["dsmloop_version"] = DSMLOOP_VERSION_STRING;
   j["dataset"] = path;
+  {
+    std::error_code ec;  // the folder as seen from anywhere (`dsmloop view` finds its ground truth)
+    const std::filesystem::path abs = std::filesystem::absolute(path, ec);
+    if (!ec) j["dataset_absolute"] = abs.lexically_normal().string();
+  }
   j["format"] = ds->format();
   j["frames"] = sum.frames;
   j["frames_processed"] = sum.frames_processed;
@@ -227,7 +232,8 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["peak_memory_mib"] = peakMemoryMiB();
   // Focal self-calibration (ba.focal_prior): the focal lengths the map ended with.
   j["camera"] = {{"given", {{"fx", cam.fx}, {"fy", cam.fy}, {"cx", cam.cx}, {"cy", cam.cy}}},
-                 {"refined", {{"fx", used.fx}, {"fy", used.fy}, {"cx", used.cx}, {"cy", used.cy}}},
+                 {"refined", {{"fx", used.fx}, {"fy", used.fy}, {"cx", used.cx}, {"cy", used.cy},
+                              {"width", used.width}, {"height", used.height}}},
                  {"focal_scale", sum.focalScale()},
                  {"self_calibration", config.system.ba.focal_prior > 0}};
   // Per-keyframe figures of the final map, in one pass.
@@ -243,6 +249,13 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     for (const MapPoint& p : k.points) corner_points += p.is_corner ? 1 : 0;
   }
   j["dormant_keyframes"] = dormant;  // keyframes whose pyramid and raw image are released at the end
+  {
+    // The window at the end (the keyframes that still hold their images): `dsmloop view` draws it.
+    nlohmann::json w = nlohmann::json::array();
+    for (size_t i = 0; i < system.map().size(); ++i)
+      if (!system.map().keyframe(i).dormant()) w.push_back(system.map().keyframe(i).t_ns);
+    j["window_t_ns"] = w;
+  }
   {
     // What the keyframes of the final map hold, by part (MiB), and the resident memory during the run.
     auto parts = [](const Keyframe::Memory& m) {
