@@ -109,7 +109,7 @@ dsmloop_module(bench    DEPS util io eval)  # benchmark harness: suites, runs, r
 # run time) and its localhost server (cpp-httplib). The page's own HTML and script are compiled in.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
-dsmloop_module(view     DEPS util geometry io eval PkgConfig::HTTPLIB)
+dsmloop_module(view     DEPS util geometry io eval system PkgConfig::HTTPLIB)
 file(READ ${PROJECT_SOURCE_DIR}/src/view/assets/viewer.html DSMLOOP_VIEWER_HTML)
 file(READ ${PROJECT_SOURCE_DIR}/src/view/assets/viewer.js DSMLOOP_VIEWER_JS)
 configure_file(${PROJECT_SOURCE_DIR}/src/view/assets/view_assets.cpp.in ${PROJECT_BINARY_DIR}/generated/view_assets.cpp @ONLY)

@@ -8,12 +8,20 @@
 #include "dsmloop/system/runner.h"
 #include "dsmloop/util/interrupt.h"
 #include "dsmloop/util/options_io.h"
+#include "dsmloop/view/live_view.h"
+
+#include <chrono>
+#include <memory>
+#include <thread>
 
 namespace {
 struct RunArgs {
   std::string dataset, out = "out", config, format, calib, corners, vocab, loop;
   int camera = 0, start = 0, end = -1, max_frames = -1, seed = -1, threads = -1;
   bool reverse = false, realtime = false, print_config = false, no_progress = false;
+  bool view = false, view_wait = false;
+  int view_port = 8080;
+  std::string view_host = "127.0.0.1";
 };
 
 const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, int& exit_code) {
@@ -38,6 +46,10 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
   cmd->add_flag("--realtime", args->realtime, "Feed frames at the sequence's rate, dropping frames that arrive while busy");
   cmd->add_flag("--print-config", args->print_config, "Print the configuration and exit");
   cmd->add_flag("--no-progress", args->no_progress, "No progress line");
+  cmd->add_flag("--view", args->view, "Show the map live in a browser: serves the viewer on localhost and prints its address (docs/view.md)");
+  cmd->add_option("--view-port", args->view_port, "Port of --view (0: any free one)")->capture_default_str()->check(CLI::Range(0, 65535));
+  cmd->add_option("--view-host", args->view_host, "Address --view listens on")->capture_default_str();
+  cmd->add_flag("--view-wait", args->view_wait, "With --view: keep serving the final map after the run until Ctrl-C");
   cmd->callback([args, &exit_code]() {
     dsmloop::RunConfig cfg;
     if (!args->config.empty()) dsmloop::loadOptionsFile(args->config, cfg);
@@ -61,10 +73,18 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
       return;
     }
     if (args->dataset.empty()) throw dsmloop::InputError("run: a DATASET argument is required");
+    std::unique_ptr<dsmloop::view::LiveView> live;
+    if (args->view) {
+      dsmloop::view::LiveViewOptions vo;
+      vo.server.port = args->view_port;
+      vo.server.host = args->view_host;
+      live = std::make_unique<dsmloop::view::LiveView>(vo);  // binds now: a busy port fails before any work
+      spdlog::info("view: serving the live map on {}", live->address());
+    }
     dsmloop::RunSummary s;
     {
       const dsmloop::InterruptScope interrupts;  // Ctrl-C / SIGTERM: stop, write what exists, exit 128 + signal
-      s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress);
+      s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress, live.get());
     }
     std::printf("frames %zu, tracked %zu, keyframes %zu, points %zu, lost %d, skipped %d, loops %d, %.1f frames/s\n", s.frames,
                 s.frames_tracked, s.keyframes, s.points, s.lost, s.skipped, s.loops_accepted, s.fps);
@@ -78,6 +98,16 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
                   dsmloop::toString(s.init_failure));
     if (s.has_ape) std::printf("APE (Sim3-aligned) against the dataset's ground truth: rmse %.4f m over %zu poses\n", s.ape_rmse, s.ape_n);
     std::printf("results in %s\n", s.out_dir.c_str());
+    if (live) {
+      spdlog::info("view: {} scenes published, {} snapshots dropped (one on its way)", live->published(), live->dropped());
+      if (args->view_wait && !s.interrupt_signal) {
+        std::fflush(stdout);
+        spdlog::info("view: the run has ended; its map stays on {} until Ctrl-C", live->address());
+        const dsmloop::InterruptScope wait;
+        while (!dsmloop::interruptSignal()) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      }
+      live.reset();
+    }
     exit_code = 0;
     if (s.interrupt_signal) {
       std::printf("interrupted by %s after %zu of %zu frames: the results above are those of the frames processed\n",

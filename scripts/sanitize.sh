@@ -23,9 +23,10 @@ JOBS=${DSMLOOP_JOBS:-2}
 # The threaded tests: the frame reader thread (FrameStream), the keyframe database's concurrent
 # reader and writer, the mapping thread's hand-off and hooks, the threaded pipeline (mapping
 # thread, with and without the loop closer's thread), `dsmloop run` itself (threaded, loops on,
-# interrupted by SIGINT/SIGTERM, failing writes: RunFaults). TBB's parallel loops run in the
+# interrupted by SIGINT/SIGTERM, failing writes: RunFaults), the viewer's server and `dsmloop run
+# --view` (its encoder thread, snapshots in the mapping thread, the server's threads). TBB's parallel loops run in the
 # calling thread here (see below).
-TSAN_TESTS='^(FrameStream\.|KeyframeDatabase\.ConcurrentWriterAndReader|KeyframeHandoff\.|SystemHooks\.|Pipeline\.SlowMapper|LoopPipeline\.Threaded|RunFaults\.)'
+TSAN_TESTS='^(FrameStream\.|KeyframeDatabase\.ConcurrentWriterAndReader|KeyframeHandoff\.|SystemHooks\.|Pipeline\.SlowMapper|LoopPipeline\.Threaded|RunFaults\.|ViewServer\.|ViewCli\.(ServesUntilCtrlC|LiveRunInABrowser))'
 
 case "$MODE" in
   asan)
@@ -39,7 +40,7 @@ case "$MODE" in
     FLAGS="-fsanitize=thread -fno-omit-frame-pointer"
     TIMEOUT=${DSMLOOP_SAN_TIMEOUT:-6000}
     SELECT=(-R "$TSAN_TESTS")
-    TARGETS=(--target test_io test_place test_system test_app)  # the programs of TSAN_TESTS
+    TARGETS=(--target test_io test_place test_system test_app test_view)  # the programs of TSAN_TESTS
     # TBB is not instrumented: TSan does not see the hand-offs inside libtbb (a task spawned to a
     # worker, the join), so every parallel loop with a worker thread is reported as a race on
     # TBB's own partitioner state. On one CPU TBB makes no worker threads (its default concurrency

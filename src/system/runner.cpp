@@ -68,7 +68,8 @@ void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& f
 }
 }  // namespace
 
-RunSummary runDataset(const std::string& path, const RunConfig& config, const std::string& out_dir, bool progress) {
+RunSummary runDataset(const std::string& path, const RunConfig& config, const std::string& out_dir, bool progress,
+                      RunObserver* observer) {
   config.check();
   std::optional<tbb::global_control> thread_limit;
   if (config.threads > 0) thread_limit.emplace(tbb::global_control::max_allowed_parallelism, static_cast<size_t>(config.threads));
@@ -108,6 +109,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
       system.setVocabulary(&vocabulary);
     }
   }
+  if (observer) observer->started(system, cam, path);
   Progress bar("frames", ds->size(), progress);
   const auto t0 = std::chrono::steady_clock::now();
   RunSummary sum;
@@ -148,9 +150,11 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
       keyframes = system.map().size();
     }
     bar.update(done, "kf " + std::to_string(keyframes));
+    if (observer) observer->frameDone(system, done);
     if (done % kMemoryTraceFrames == 0) memory_trace.push_back({done, keyframes, currentMemoryMiB()});
   }
   system.finish();
+  if (observer) observer->finished(system);
   bar.finish();
   const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   for (const SkippedFrame& s : stream.skipped()) {

@@ -9,7 +9,9 @@
 #include <nlohmann/json.hpp>
 #include <regex>
 #include <string>
+#include <vector>
 
+#include "../view/browser.h"
 #include "../view/view_fixture.h"
 #include "cli_runner.h"
 
@@ -77,6 +79,87 @@ TEST(ViewCli, ServesUntilCtrlC) {
   ::close(out[0]);
   ASSERT_TRUE(WIFEXITED(status));
   EXPECT_EQ(WEXITSTATUS(status), 0);
+}
+
+/// Starts `dsmloop ARGS` with its stderr on a pipe; returns the pid and the read end.
+pid_t spawn(const std::vector<std::string>& args, int& err_fd) {
+  int fds[2];
+  if (::pipe(fds) != 0) return -1;
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::dup2(fds[1], 2);
+    ::close(fds[0]);
+    ::close(fds[1]);
+    static const std::string bin = DSMLOOP_BINARY;
+    std::vector<char*> argv{const_cast<char*>(bin.c_str())};
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    ::execv(bin.c_str(), argv.data());
+    ::_exit(127);
+  }
+  ::close(fds[1]);
+  err_fd = fds[0];
+  return pid;
+}
+
+/// Reads lines from fd (appending them to `log`) until one matches; returns the match's group 1.
+std::string readUntil(int fd, const std::regex& re, std::string& log) {
+  std::string line;
+  char c;
+  while (::read(fd, &c, 1) == 1) {
+    log += c;
+    if (c != '\n') {
+      line += c;
+      continue;
+    }
+    std::smatch m;
+    if (std::regex_search(line, m, re)) return m[1];
+    line.clear();
+  }
+  return "";
+}
+
+// The live page in a real browser: it follows the run while it goes and ends with the final map,
+// whose numbers the page's state must hold.
+TEST(ViewCli, LiveRunInABrowser) {
+  if (dsmloop::testing::chromiumPath().empty()) GTEST_SKIP() << "chromium is not installed (apt-get install chromium)";
+  const fs::path dir = fs::temp_directory_path() / ("dsmloop_view_live_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const auto synth = runDsmloop("synth --scene room --trajectory circle --frames 150 --seed 5 --pinhole --out " + (dir / "seq").string());
+  ASSERT_EQ(synth.code, 0) << synth.out;
+  int err = -1;
+  const pid_t pid = spawn({"run", (dir / "seq").string(), "--out", (dir / "out").string(), "--no-progress", "--view", "--view-port",
+                           "0", "--view-wait"},
+                          err);
+  ASSERT_GT(pid, 0);
+  std::string log;
+  const std::string address = readUntil(err, std::regex(R"(view: serving the live map on (http://127\.0\.0\.1:\d+/))"), log);
+  ASSERT_FALSE(address.empty()) << log;
+  // Chromium returns once the page has drawn the final scene and closed its event stream.
+  const std::string dom = dsmloop::testing::runChromium(address, "--dump-dom", dir / "profile");
+  const std::string waiting = readUntil(err, std::regex(R"(view: the run has ended; its map stays on (\S+))"), log);
+  EXPECT_EQ(waiting, address) << log;
+  ::kill(pid, SIGINT);
+  std::string rest;
+  char buf[4096];
+  for (ssize_t n; (n = ::read(err, buf, sizeof buf)) > 0;) log.append(buf, static_cast<size_t>(n));
+  ::close(err);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status)) << log;
+  EXPECT_EQ(WEXITSTATUS(status), 0) << log;
+  const nlohmann::json st = dsmloop::testing::pageState(dom);
+  ASSERT_TRUE(st.is_object()) << "no page state in the DOM";
+  const nlohmann::json rj = nlohmann::json::parse(slurpFile(dir / "out" / "run.json"));
+  EXPECT_EQ(st["error"], nullptr) << st.dump();
+  EXPECT_TRUE(st["finished"].get<bool>()) << st.dump();
+  EXPECT_GE(st["updates"].get<int>(), 2) << "the page saw no live update: " << st.dump();
+  EXPECT_EQ(st["points"], rj["points"]) << st.dump();
+  EXPECT_EQ(st["keyframes"], rj["keyframes"]) << st.dump();
+  EXPECT_EQ(st["window"], rj["window_t_ns"].size()) << st.dump();
+  EXPECT_EQ(st["loops"], rj["loops"]["accepted"]) << st.dump();
+  EXPECT_EQ(st["trajectory"], rj["frames_tracked"]) << st.dump();
+  fs::remove_all(dir);
 }
 
 TEST(ViewCli, BadFoldersAreOneLineErrors) {

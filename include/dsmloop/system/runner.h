@@ -55,12 +55,25 @@ struct RunSummary {
   std::string out_dir;
 };
 
+/// Watches a run as it goes (`dsmloop run --view`: view/live_view.h). Every call comes from the
+/// run's own thread (the tracking thread), between frames.
+class RunObserver {
+ public:
+  virtual ~RunObserver() = default;
+  /// Before the first frame.
+  virtual void started(System& system, const PinholeCamera& camera, const std::string& dataset) {}
+  /// After each frame given to the system (frames_done counts them, skipped ones included).
+  virtual void frameDone(System& system, size_t frames_done) {}
+  /// After System::finish(), before the outputs are written.
+  virtual void finished(System& system) {}
+};
+
 /// Runs on the dataset at `path` and writes into `out_dir` (created). Throws InputError on bad
 /// input. Shows a progress line when stdout is a terminal and `progress` is true. Inside an
 /// InterruptScope, a SIGINT/SIGTERM stops the run after the current frame: the results so far
 /// are written as usual, with `"interrupted": true` in run.json. Every file is written under a
 /// temporary name and renamed when complete.
 RunSummary runDataset(const std::string& path, const RunConfig& config, const std::string& out_dir,
-                      bool progress = true);
+                      bool progress = true, RunObserver* observer = nullptr);
 
 }  // namespace dsmloop
