@@ -204,7 +204,17 @@
     const box = extentOf(nk > 1 ? centres : traj);
     if (box.isEmpty() || box.getSize(new THREE.Vector3()).length() < 1e-6) box.union(extentOf(xyz));
     const size = Math.max(box.getSize(new THREE.Vector3()).length(), 1e-3);
-    const shape = frustumShape(s.camera, size / 60);
+    // Frusta about twice the median spacing of consecutive keyframes (so that a dense run does
+    // not turn into a band), within [1/400, 1/60] of the scene's size.
+    const gaps = [];
+    for (let i = 1; i < nk; ++i) {
+      const dx = centres[3 * i] - centres[3 * i - 3], dy = centres[3 * i + 1] - centres[3 * i - 2], dz = centres[3 * i + 2] - centres[3 * i - 1];
+      gaps.push(Math.sqrt(dx * dx + dy * dy + dz * dz));
+    }
+    gaps.sort((a, b) => a - b);
+    const spacing = gaps.length ? gaps[Math.floor(gaps.length / 2)] : size / 60;
+    const depth = Math.min(size / 60, Math.max(size / 400, 2 * spacing));
+    const shape = frustumShape(s.camera, depth);
     const inWindow = new Set(s.window || []);
     const others = [], win = [];
     for (let i = 0; i < nk; ++i) (inWindow.has(i) ? win : others).push(i);
@@ -221,11 +231,18 @@
     loops.forEach(([a, b], k) => {
       for (let j = 0; j < 3; ++j) (le[6 * k + j] = centres[3 * a + j]), (le[6 * k + 3 + j] = centres[3 * b + j]);
     });
-    setLayer('loops', loops.length ? segmentsOf(le, COLOURS.loop) : null);
+    // Drawn over everything else (a revisit's edges are short and lie among the frusta).
+    let loopLines = null;
+    if (loops.length) {
+      loopLines = segmentsOf(le, COLOURS.loop);
+      loopLines.material.depthTest = false;
+      loopLines.renderOrder = 10;
+    }
+    setLayer('loops', loopLines);
 
     // A live run's latest frame: a larger white frustum.
     let current = null;
-    if (s.current) current = frusta(floats(s.current), [0], frustumShape(s.camera, size / 25), COLOURS.current);
+    if (s.current) current = frusta(floats(s.current), [0], frustumShape(s.camera, 2.5 * depth), COLOURS.current);
     setLayer('current', current);
 
     state.points = n;
@@ -257,7 +274,7 @@
     infoEl.innerHTML =
       '<b>dsmloop view</b>' + live + '<br><span class="title">' + escapeHtml(s.title) + '</span><br>' +
       row('points', 0xbbbbbb, 'map points', state.points) +
-      row('keyframes', COLOURS.keyframe, 'keyframes', state.keyframes - state.window) +
+      row('keyframes', COLOURS.keyframe, 'keyframes', state.keyframes) +
       row('window', COLOURS.window, 'window', state.window) +
       row('trajectory', COLOURS.trajectory, 'trajectory, poses', state.trajectory) +
       row('ground_truth', COLOURS.groundTruth, 'ground truth, poses', state.ground_truth) +
