@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "commands.h"
+#include "dsmloop/system/map_file.h"
 #include "dsmloop/system/runner.h"
 #include "dsmloop/util/interrupt.h"
 #include "dsmloop/util/options_io.h"
@@ -15,11 +16,44 @@
 #include <thread>
 
 namespace {
+/// --save-map: the map file, written after the run (also after Ctrl-C), before the other outputs.
+class MapSaver final : public dsmloop::RunObserver {
+ public:
+  explicit MapSaver(std::string path) : path_(std::move(path)) {}
+  void finished(dsmloop::System& system) override {
+    const dsmloop::Vocabulary* vocab = system.vocabulary();
+    std::vector<std::pair<int, int>> loops;
+    if (const dsmloop::LoopCloser* lc = system.loopCloser()) loops = lc->acceptedLoops();
+    dsmloop::writeMapFile(path_, system.map(), system.camera(), vocab ? &system.database() : nullptr,
+                          vocab ? dsmloop::vocabularyFingerprint(*vocab) : 0, loops);
+    spdlog::info("map saved: {} ({} keyframes)", path_, system.map().size());
+  }
+
+ private:
+  std::string path_;
+};
+
+/// Several observers of one run, called in order.
+class Observers final : public dsmloop::RunObserver {
+ public:
+  std::vector<dsmloop::RunObserver*> list;
+  void started(dsmloop::System& s, const dsmloop::PinholeCamera& c, const std::string& d) override {
+    for (auto* o : list) o->started(s, c, d);
+  }
+  void frameDone(dsmloop::System& s, size_t n) override {
+    for (auto* o : list) o->frameDone(s, n);
+  }
+  void finished(dsmloop::System& s) override {
+    for (auto* o : list) o->finished(s);
+  }
+};
+
 struct RunArgs {
   std::string dataset, out = "out", config, format, calib, corners, vocab, loop;
   int camera = 0, start = 0, end = -1, max_frames = -1, seed = -1, threads = -1;
   bool reverse = false, realtime = false, print_config = false, no_progress = false;
   bool view = false, view_wait = false;
+  std::string save_map;
   int view_port = 8080;
   std::string view_host = "127.0.0.1";
 };
@@ -50,6 +84,7 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
   cmd->add_option("--view-port", args->view_port, "Port of --view (0: any free one)")->capture_default_str()->check(CLI::Range(0, 65535));
   cmd->add_option("--view-host", args->view_host, "Address --view listens on")->capture_default_str();
   cmd->add_flag("--view-wait", args->view_wait, "With --view: keep serving the final map after the run until Ctrl-C");
+  cmd->add_option("--save-map", args->save_map, "Write the whole map to this file after the run (docs/run.md, \"Map files\")");
   cmd->callback([args, &exit_code]() {
     dsmloop::RunConfig cfg;
     if (!args->config.empty()) dsmloop::loadOptionsFile(args->config, cfg);
@@ -81,10 +116,17 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
       live = std::make_unique<dsmloop::view::LiveView>(vo);  // binds now: a busy port fails before any work
       spdlog::info("view: serving the live map on {}", live->address());
     }
+    Observers observers;
+    std::unique_ptr<MapSaver> saver;
+    if (!args->save_map.empty()) {
+      saver = std::make_unique<MapSaver>(args->save_map);
+      observers.list.push_back(saver.get());
+    }
+    if (live) observers.list.push_back(live.get());
     dsmloop::RunSummary s;
     {
       const dsmloop::InterruptScope interrupts;  // Ctrl-C / SIGTERM: stop, write what exists, exit 128 + signal
-      s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress, live.get());
+      s = dsmloop::runDataset(args->dataset, cfg, args->out, !args->no_progress, observers.list.empty() ? nullptr : &observers);
     }
     std::printf("frames %zu, tracked %zu, keyframes %zu, points %zu, lost %d, skipped %d, loops %d, %.1f frames/s\n", s.frames,
                 s.frames_tracked, s.keyframes, s.points, s.lost, s.skipped, s.loops_accepted, s.fps);

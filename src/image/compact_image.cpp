@@ -23,6 +23,23 @@ std::shared_ptr<const CompactImage> CompactImage::encode(const cv::Mat& image) {
   return c;
 }
 
+std::shared_ptr<const CompactImage> CompactImage::fromPng(std::vector<uint8_t> png, int width, int height) {
+  auto c = std::make_shared<CompactImage>();
+  c->png_ = std::move(png);
+  c->width_ = width;
+  c->height_ = height;
+  return c;
+}
+
+std::shared_ptr<const CompactImage> CompactImage::fromRaw(const cv::Mat& raw) {
+  if (raw.empty()) throw std::invalid_argument("CompactImage::fromRaw: empty image");
+  auto c = std::make_shared<CompactImage>();
+  c->raw_ = raw.clone();
+  c->width_ = raw.cols;
+  c->height_ = raw.rows;
+  return c;
+}
+
 cv::Mat CompactImage::decode() const {
   if (!raw_.empty()) return raw_;
   cv::Mat out = cv::imdecode(png_, cv::IMREAD_UNCHANGED);

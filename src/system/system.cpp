@@ -20,6 +20,7 @@ System::System(const PinholeCamera& camera, const SystemOptions& options) : opti
 }
 
 void System::setVocabulary(const Vocabulary* vocabulary) {
+  vocabulary_ = vocabulary;
   mapper_->setVocabulary(vocabulary);
   loop_.reset();
   if (vocabulary && options_.loop.enabled)

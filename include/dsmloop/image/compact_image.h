@@ -21,6 +21,14 @@ class CompactImage {
   cv::Mat decode() const;
   /// Bytes held (the encoded stream, or the raw image).
   size_t bytes() const { return raw_.empty() ? png_.size() : raw_.total() * raw_.elemSize(); }
+  /// The stored form (map files): the PNG stream of an 8-bit image (empty otherwise) and the
+  /// raw image of any other type (empty for PNG).
+  const std::vector<uint8_t>& png() const { return png_; }
+  const cv::Mat& raw() const { return raw_; }
+  /// From a stored PNG stream of an 8-bit width x height image (map files); decode() checks it.
+  static std::shared_ptr<const CompactImage> fromPng(std::vector<uint8_t> png, int width, int height);
+  /// From a raw image of another type, kept as it is.
+  static std::shared_ptr<const CompactImage> fromRaw(const cv::Mat& raw);
   int width() const { return width_; }
   int height() const { return height_; }
 

@@ -43,6 +43,8 @@ class System {
   /// deterministic mode).
   void setVocabulary(const Vocabulary* vocabulary);
   const KeyframeDatabase& database() const { return mapper_->database(); }
+  /// The vocabulary given to setVocabulary (nullptr: none).
+  const Vocabulary* vocabulary() const { return vocabulary_; }
   /// Waits for the mapping thread to finish its work; call before reading the results.
   void finish();
   /// For benchmarks: called (in the mapping thread) just before each window BA with its
@@ -97,6 +99,7 @@ class System {
   std::unique_ptr<FrameTracker> tracker_;
   std::unique_ptr<LoopCloser> loop_;  ///< after mapper_: destroyed (thread joined) before it
   KeyframeFinalHook user_final_hook_;
+  const Vocabulary* vocabulary_ = nullptr;
   bool in_add_frame_ = false;  ///< deterministic mode: inside addFrame (runWhenMapperIdle queues)
   std::thread mapping_thread_;
 };

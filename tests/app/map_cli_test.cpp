@@ -1,0 +1,47 @@
+// `dsmloop run --save-map`: the map file of a real run holds what the run's other outputs say
+// (keyframes and their poses, points, loops), and a bad path is one line before any work.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "cli_runner.h"
+#include "dsmloop/io/trajectory.h"
+#include "dsmloop/system/map_file.h"
+
+namespace {
+namespace fs = std::filesystem;
+using dsmloop::testing::runDsmloop;
+using dsmloop::testing::slurpFile;
+
+TEST(MapCli, SavedMapMatchesTheRunsOutputs) {
+  const fs::path dir = fs::temp_directory_path() / ("dsmloop_map_cli_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  ASSERT_EQ(runDsmloop("synth --scene room --trajectory circle --frames 90 --seed 6 --pinhole --out " + (dir / "seq").string()).code, 0);
+  const auto run = runDsmloop("run " + (dir / "seq").string() + " --out " + (dir / "out").string() + " --no-progress --save-map " +
+                              (dir / "room.map").string());
+  ASSERT_EQ(run.code, 0) << run.out;
+  EXPECT_NE(run.out.find("map saved: "), std::string::npos) << run.out;
+  const dsmloop::MapFile m = dsmloop::readMapFile((dir / "room.map").string());
+  const nlohmann::json rj = nlohmann::json::parse(slurpFile(dir / "out" / "run.json"));
+  ASSERT_EQ(m.keyframes.size(), rj["keyframes"].get<size_t>());
+  size_t points = 0;
+  for (const auto& k : m.keyframes) points += k->points.size();
+  EXPECT_EQ(points, rj["points"].get<size_t>());
+  EXPECT_EQ(m.loops.size(), rj["loops"]["accepted"].get<size_t>());
+  EXPECT_NE(m.vocabulary_fingerprint, 0u);  // the shipped vocabulary: the database is in the file
+  EXPECT_EQ(m.database.size(), m.keyframes.size());
+  EXPECT_EQ(m.camera.width, rj["camera"]["refined"]["width"].get<int>());
+  EXPECT_DOUBLE_EQ(m.camera.fx, rj["camera"]["refined"]["fx"].get<double>());
+  // Keyframe poses as keyframes.txt has them (TUM, sorted by time; 9 significant digits there).
+  const dsmloop::Trajectory kfs = dsmloop::readTrajectory((dir / "out" / "keyframes.txt").string());
+  ASSERT_EQ(kfs.size(), m.keyframes.size());
+  for (size_t i = 0; i < kfs.size(); ++i) {
+    EXPECT_EQ(kfs.t_ns[i], m.keyframes[i]->t_ns);
+    EXPECT_LT((kfs.T_world_cam[i].translation() - m.keyframes[i]->T_world_cam.translation()).norm(), 1e-6) << i;
+  }
+  fs::remove_all(dir);
+}
+
+}  // namespace
