@@ -133,7 +133,8 @@ endif()
 if(DSMLOOP_FUZZ)
   # fuzz_<target>: one binary per entry point (name:function).
   foreach(t calib_yaml:calibYaml calib_kitti:calibKitti camera_txt:cameraTxt traj_tum:trajTum
-            traj_euroc:trajEuroc traj_kitti:trajKitti vocab:vocabulary zip:zip config:config image:image)
+            traj_euroc:trajEuroc traj_kitti:trajKitti vocab:vocabulary zip:zip config:config image:image
+            map_file:mapFile)
     string(REPLACE ":" ";" tf ${t})
     list(GET tf 0 name)
     list(GET tf 1 fn)

@@ -22,6 +22,7 @@
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/io/zip_reader.h"
 #include "dsmloop/place/vocabulary.h"
+#include "dsmloop/system/map_file.h"
 #include "dsmloop/system/runner.h"
 #include "dsmloop/util/error.h"
 #include "dsmloop/util/options_io.h"
@@ -355,6 +356,56 @@ int image(const uint8_t* data, size_t size) {
   return 0;
 }
 
+const Vocabulary& fuzzVocabulary() {
+  static const Vocabulary v = [] {
+    std::vector<std::vector<OrbDescriptor>> images(3);
+    uint64_t x = 0x9e3779b97f4a7c15ull;
+    auto next = [&x] { return x = x * 6364136223846793005ull + 1442695040888963407ull; };
+    for (auto& im : images)
+      for (int i = 0; i < 30; ++i) im.push_back({next(), next(), next(), next()});
+    VocabularyOptions o;
+    o.k = 3, o.L = 2;
+    return Vocabulary::train(images, o);
+  }();
+  return v;
+}
+
+int mapFile(const uint8_t* data, size_t size) {
+  std::vector<char> b(reinterpret_cast<const char*>(data), reinterpret_cast<const char*>(data) + size);
+  auto use = [](const std::vector<char>& bytes) {
+    try {
+      const MapFile m = parseMapFile(bytes, "fuzz.map");
+      for (size_t i = 0; i < m.keyframes.size(); ++i) {
+        const Keyframe& k = *m.keyframes[i];
+        invariant(k.id == static_cast<int>(i), "keyframe id is not its index");
+        for (const MapPoint& p : k.points) invariant(std::isfinite(p.idepth) && p.idepth > 0, "a point with a bad inverse depth");
+        if (k.compact_image) {
+          const cv::Mat im = k.imageOrDecoded();  // must not throw: checked at load
+          invariant(im.cols == m.camera.width && im.rows == m.camera.height, "a keyframe image of another size");
+        }
+      }
+      KeyframeDatabase db;
+      try {
+        loadMapDatabase(m, fuzzVocabulary(), db, "fuzz.map");
+        invariant(db.size() == m.database.size(), "database entries lost");
+        if (!m.database.empty()) (void)db.query(m.database.front().second);
+      } catch (const InputError&) {
+      }
+    } catch (const InputError&) {
+    }
+  };
+  use(b);
+  constexpr size_t kHeader = 32;  // magic, version, pattern size, payload length, checksum
+  if (b.size() >= kHeader) {
+    const uint64_t len = b.size() - kHeader;
+    std::memcpy(b.data() + 16, &len, 8);
+    const uint64_t h = fnv1a64(b.data() + kHeader, len);
+    std::memcpy(b.data() + 24, &h, 8);
+    use(b);
+  }
+  return 0;
+}
+
 const std::vector<Target>& targets() {
   static const std::vector<Target> t = {
       {"calib_yaml", calibYaml, "calibration YAML (EuRoC sensor.yaml, Kalibr, ROS camera_info) + undistortion maps"},
@@ -367,6 +418,7 @@ const std::vector<Target>& targets() {
       {"zip", zip, "zip archive bytes (TUM monoVO images.zip) + every entry read"},
       {"config", config, "run configuration YAML + written config read back"},
       {"image", image, "camera header + encoded image bytes: decode + undistort"},
+      {"map_file", mapFile, "map file bytes (raw and re-checksummed) + images + database"},
   };
   return t;
 }

@@ -11,6 +11,10 @@
 #include <string>
 #include <vector>
 
+namespace dsmloop {
+class Vocabulary;
+}
+
 namespace dsmloop::fuzz {
 
 using TargetFn = int (*)(const uint8_t* data, size_t size);
@@ -44,6 +48,14 @@ int config(const uint8_t* data, size_t size);
 /// format: those frames are not read from must be refused) ->
 /// decodeGreyImage -> undistortion into a pinhole camera (8-bit and float).
 int image(const uint8_t* data, size_t size);
+
+/// Map file bytes (as given, and with the header's length and checksum made right so that the
+/// payload's checks are reached) -> parseMapFile, images decoded, the database loaded with
+/// fuzzVocabulary().
+int mapFile(const uint8_t* data, size_t size);
+
+/// The small vocabulary the map_file target loads databases with (its seeds are made with it).
+const Vocabulary& fuzzVocabulary();
 
 /// All targets, in the order of docs/reliability.md.
 const std::vector<Target>& targets();

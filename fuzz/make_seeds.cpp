@@ -17,7 +17,9 @@
 #include <vector>
 
 #include "dsmloop/place/vocabulary.h"
+#include "dsmloop/system/map_file.h"
 #include "dsmloop/system/runner.h"
+#include "fuzz_targets.h"
 #include "dsmloop/util/options_io.h"
 
 namespace fs = std::filesystem;
@@ -199,6 +201,45 @@ int main(int argc, char** argv) {
       put("vocab", "k" + std::to_string(k) + "_L" + std::to_string(L) + ".dsmvoc", readFile(tmp));
       fs::remove(tmp);
       ++n;
+    }
+  }
+
+  // map_file: small maps written by writeMapFile (8-bit and float images, corners, a database
+  // made with the target's vocabulary, a loop edge), and one without images or database
+  {
+    const dsmloop::Vocabulary& vocab = dsmloop::fuzz::fuzzVocabulary();
+    std::mt19937_64 rng(11);
+    for (int variant = 0; variant < 2; ++variant) {
+      dsmloop::Map map;
+      dsmloop::KeyframeDatabase db;
+      const dsmloop::PinholeCamera cam{16, 12, 14.0, 14.5, 7.5, 5.5};
+      for (int i = 0; i < 3; ++i) {
+        auto k = std::make_unique<dsmloop::Keyframe>();
+        k->id = i, k->frame_index = static_cast<size_t>(2 * i), k->t_ns = 1000 * i;
+        k->T_world_cam = dsmloop::SE3(dsmloop::Quat::Identity(), dsmloop::Vec3(0.1 * i, 0, 0));
+        if (variant == 0) {
+          cv::Mat img = pattern(16, 12, 1);
+          if (i == 1) img.convertTo(img, CV_32FC1);
+          k->compact_image = dsmloop::CompactImage::encode(img);
+        }
+        for (int c = 0; c < 2; ++c) k->corners.push_back({float(c), 1.f, 0.5f, 0, {rng(), rng(), rng(), rng()}});
+        for (int p = 0; p < 3; ++p) {
+          dsmloop::MapPoint mp;
+          mp.u = 2.f + p, mp.v = 3.f, mp.idepth = 0.5f, mp.is_corner = p == 0, mp.corner_index = p == 0 ? 1 : -1;
+          k->points.push_back(mp);
+        }
+        if (i > 0) k->place_candidates = {{0, 0.3}};
+        std::vector<dsmloop::OrbDescriptor> d;
+        for (const auto& c : k->corners) d.push_back(c.descriptor);
+        dsmloop::BowVector bow;
+        vocab.transform(d, bow);
+        db.add(i, bow);
+        map.addKeyframe(std::move(k));
+      }
+      const fs::path tmp = fs::temp_directory_path() / ("dsmloop_seed_" + std::to_string(::getpid()) + ".map");
+      dsmloop::writeMapFile(tmp.string(), map, cam, variant == 0 ? &db : nullptr, dsmloop::vocabularyFingerprint(vocab), {{2, 0}});
+      put("map_file", variant == 0 ? "map.map" : "no_images.map", readFile(tmp));
+      fs::remove(tmp);
     }
   }
 

@@ -22,7 +22,7 @@ ROOT=$(pwd)
 BUILD=${DSMLOOP_FUZZ_BUILD_DIR:-build-fuzz}
 # The zip target writes each input to a temporary file: in memory when /dev/shm is there.
 if [ -z "${TMPDIR:-}" ] && [ -d /dev/shm ] && [ -w /dev/shm ]; then export TMPDIR=/dev/shm; fi
-ALL="calib_yaml calib_kitti camera_txt traj_tum traj_euroc traj_kitti vocab zip config image"
+ALL="calib_yaml calib_kitti camera_txt traj_tum traj_euroc traj_kitti vocab zip config image map_file"
 
 max_len() {  # bytes per input: room for every seed, small enough to keep executions fast
   case "$1" in

@@ -6,6 +6,7 @@
 #include <limits>
 #include <type_traits>
 
+#include "dsmloop/io/image_header.h"
 #include "dsmloop/util/atomic_file.h"
 #include "dsmloop/util/error.h"
 
@@ -183,7 +184,12 @@ void writeMapFile(const std::string& path, const Map& map, const PinholeCamera& 
 MapFile readMapFile(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path, "cannot open the map file");
-  std::vector<char> all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::vector<char> all((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) throw InputError(path, "cannot read the map file");
+  return parseMapFile(all, path);
+}
+
+MapFile parseMapFile(const std::vector<char>& all, const std::string& path) {
   if (all.size() < 8 || std::memcmp(all.data(), kMagic, 8) != 0) throw InputError(path, "not a dsmloop map file");
   if (all.size() < kHeaderBytes) throw InputError(path, "truncated map file (no whole header)");
   Reader h(path, all.data() + 8, kHeaderBytes - 8);
@@ -222,9 +228,17 @@ MapFile readMapFile(const std::string& path) {
       if (w != m.camera.width || ht != m.camera.height) r.fail("a keyframe image of another size than the camera's");
       std::vector<uint8_t> b = r.bytes();
       if (kind == 1) {
-        static const uint8_t sig[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
-        if (b.size() < 8 || std::memcmp(b.data(), sig, 8) != 0) r.fail("a keyframe image that is not PNG");
+        // The header first (a PNG that says it is huge is not decoded), then the pixels once.
+        ImageHeader ih;
+        std::string problem;
+        if (!readImageHeader(b, ih, problem) || ih.format != "PNG" || ih.width != w || ih.height != ht)
+          r.fail("a keyframe image that is not a PNG of the camera's size" + (problem.empty() ? "" : " (" + problem + ")"));
         k->compact_image = CompactImage::fromPng(std::move(b), w, ht);
+        try {
+          (void)k->compact_image->decode();
+        } catch (const std::exception&) {
+          r.fail("a keyframe image that does not decode");
+        }
       } else {
         if (b.size() != static_cast<size_t>(w) * ht * sizeof(float)) r.fail("a float keyframe image of the wrong size");
         cv::Mat raw(ht, w, CV_32FC1);
@@ -265,10 +279,13 @@ MapFile readMapFile(const std::string& path) {
   for (size_t i = 0; i < nb; ++i) {
     const int64_t id = r.get<int64_t>();
     if (id < 0 || static_cast<size_t>(id) >= nk) r.fail("a BoW vector of a keyframe that is not there");
+    if (!m.database.empty() && id <= m.database.back().first) r.fail("BoW vectors out of order");
     BowVector bow(r.count(8));
-    for (auto& [word, weight] : bow) {
-      word = static_cast<WordId>(r.get<uint32_t>());
-      weight = r.finiteF();
+    for (size_t j = 0; j < bow.size(); ++j) {
+      bow[j].first = static_cast<WordId>(r.get<uint32_t>());
+      bow[j].second = r.finiteF();
+      if (j > 0 && bow[j].first <= bow[j - 1].first) r.fail("BoW words out of order");
+      if (!(bow[j].second >= 0.f && bow[j].second <= 1.f)) r.fail("a BoW weight outside [0, 1]");
     }
     m.database.emplace_back(id, std::move(bow));
   }
@@ -280,6 +297,18 @@ MapFile readMapFile(const std::string& path) {
   }
   if (!r.done()) r.fail("bytes after the end");
   return m;
+}
+
+void loadMapDatabase(const MapFile& map, const Vocabulary& vocabulary, KeyframeDatabase& database, const std::string& source) {
+  if (map.database.empty()) return;
+  if (map.vocabulary_fingerprint != vocabularyFingerprint(vocabulary))
+    throw InputError(source, "the map's place database was made with another vocabulary");
+  for (const auto& [id, bow] : map.database)
+    for (const auto& [word, weight] : bow)
+      if (word >= vocabulary.numWords())
+        throw InputError(source, "a BoW word (" + std::to_string(word) + ") beyond the vocabulary's " + std::to_string(vocabulary.numWords()));
+  database.clear();
+  for (const auto& [id, bow] : map.database) database.add(id, bow);
 }
 
 }  // namespace dsmloop

@@ -46,5 +46,12 @@ void writeMapFile(const std::string& path, const Map& map, const PinholeCamera& 
 /// this version: not a map file, another version, truncated, checksum mismatch, numbers out of
 /// range.
 MapFile readMapFile(const std::string& path);
+/// The same on a file's bytes; `source` names it in the errors. Every keyframe image is decoded
+/// once here (a few ms each), so that a map that loads never fails later on its pixels.
+MapFile parseMapFile(const std::vector<char>& bytes, const std::string& source);
+
+/// Fills `database` with the map's BoW vectors. Throws InputError (naming `source`) when the map
+/// was made with another vocabulary, or names words the vocabulary does not have.
+void loadMapDatabase(const MapFile& map, const Vocabulary& vocabulary, KeyframeDatabase& database, const std::string& source);
 
 }  // namespace dsmloop
