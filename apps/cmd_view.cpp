@@ -1,4 +1,4 @@
-// dsmloop view OUT_DIR: the map of a finished run in a browser (docs/view.md). Serves the page on
+// dsmloop view OUT_DIR | MAP_FILE: the map of a finished run (or a saved map) in a browser (docs/view.md). Serves the page on
 // localhost and prints its address (Ctrl-C ends it), or with --html FILE writes one self-contained
 // HTML file and exits.
 #include <spdlog/spdlog.h>
@@ -28,7 +28,7 @@ struct ViewArgs {
 };
 
 int runView(const ViewArgs& a) {
-  const view::ViewScene scene = view::loadViewScene(a.out_dir, a.load);
+  const view::ViewScene scene = view::loadSceneFrom(a.out_dir, a.load);
   const nlohmann::json j = view::sceneToJson(scene);
   std::fprintf(stderr, "view: %zu points, %zu keyframes (%zu in the window), %zu loop edges, %zu poses; %s\n",
                scene.points.size(), scene.keyframes.size(), scene.window.size(), scene.loops.size(),
@@ -53,7 +53,7 @@ int runView(const ViewArgs& a) {
 const bool registered = registerCommand("view", [](CLI::App& root, int& exit_code) {
   auto a = std::make_shared<ViewArgs>();
   CLI::App* cmd = root.add_subcommand("view", "Show a run's map, keyframes, trajectory and loops in a browser");
-  cmd->add_option("OUT_DIR", a->out_dir, "output folder of dsmloop run")->required();
+  cmd->add_option("OUT_DIR", a->out_dir, "output folder of dsmloop run, or a map file of --save-map")->required();
   cmd->add_option("--html", a->html, "write one self-contained HTML file instead of serving");
   cmd->add_option("--port", a->server.port, "port on localhost (0: any free one)")->capture_default_str()->check(CLI::Range(0, 65535));
   cmd->add_option("--host", a->server.host, "address to listen on")->capture_default_str();

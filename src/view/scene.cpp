@@ -13,6 +13,7 @@
 
 #include "dsmloop/eval/eval.h"
 #include "dsmloop/io/dataset.h"
+#include "dsmloop/system/map_file.h"
 #include "dsmloop/util/error.h"
 
 namespace dsmloop::view {
@@ -264,6 +265,38 @@ ViewScene loadViewScene(const std::string& out_dir, const ViewLoadOptions& optio
     }
   }
   return s;
+}
+
+ViewScene loadMapFileScene(const std::string& path, const ViewLoadOptions& options) {
+  const MapFile m = readMapFile(path);
+  ViewScene s;
+  s.title = path + " (map file)";
+  s.camera = m.camera;
+  s.ground_truth_note = "a map file: no trajectory or ground truth in it";
+  for (const auto& k : m.keyframes) {
+    s.keyframes.push_back(k->t_ns, k->T_world_cam);
+    for (const MapPoint& p : k->points) {
+      s.points.push_back((k->T_world_cam * (m.camera.unproject(Vec2(p.u, p.v)) / p.idepth)).cast<float>());
+      s.grey.push_back(static_cast<uint8_t>(std::clamp(static_cast<int>(p.intensity[4]), 0, 255)));
+    }
+  }
+  for (const auto& [a, b] : m.loops) s.loops.emplace_back(a, b);
+  if (options.max_points > 0 && s.points.size() > options.max_points) {
+    const double step = static_cast<double>(s.points.size()) / static_cast<double>(options.max_points);
+    std::vector<Eigen::Vector3f> p;
+    std::vector<uint8_t> g;
+    for (size_t i = 0; i < options.max_points; ++i) {
+      const size_t k = static_cast<size_t>(i * step);
+      p.push_back(s.points[k]), g.push_back(s.grey[k]);
+    }
+    s.points.swap(p), s.grey.swap(g);
+  }
+  return s;
+}
+
+ViewScene loadSceneFrom(const std::string& path, const ViewLoadOptions& options) {
+  if (fs::is_regular_file(path)) return loadMapFileScene(path, options);
+  return loadViewScene(path, options);
 }
 
 std::string base64(const void* data, size_t bytes) {

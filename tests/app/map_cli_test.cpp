@@ -41,6 +41,16 @@ TEST(MapCli, SavedMapMatchesTheRunsOutputs) {
     EXPECT_EQ(kfs.t_ns[i], m.keyframes[i]->t_ns);
     EXPECT_LT((kfs.T_world_cam[i].translation() - m.keyframes[i]->T_world_cam.translation()).norm(), 1e-6) << i;
   }
+  // `dsmloop view` shows a map file as it shows a run's folder.
+  const auto view = runDsmloop("view " + (dir / "room.map").string() + " --html " + (dir / "map.html").string(), false);
+  ASSERT_EQ(view.code, 0) << view.err;
+  const std::string expect = "view: " + std::to_string(points) + " points, " + std::to_string(m.keyframes.size()) + " keyframes";
+  EXPECT_NE(view.err.find(expect), std::string::npos) << view.err << "\nexpected: " << expect;
+  EXPECT_TRUE(fs::exists(dir / "map.html"));
+  // A file that is not a map file: one line, exit 2.
+  const auto bad = runDsmloop("view " + (dir / "out" / "run.json").string() + " --html " + (dir / "bad.html").string(), false);
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_NE(bad.err.find("not a dsmloop map file"), std::string::npos) << bad.err;
   fs::remove_all(dir);
 }
 

@@ -44,6 +44,13 @@ struct ViewLoadOptions {
 /// there but cannot be read, and for a folder without keyframes.txt.
 ViewScene loadViewScene(const std::string& out_dir, const ViewLoadOptions& options = {});
 
+/// Reads a map file (`dsmloop run --save-map`): its points, keyframes, the loop edges; no
+/// trajectory, window or ground truth. Throws InputError naming the file.
+ViewScene loadMapFileScene(const std::string& path, const ViewLoadOptions& options = {});
+
+/// A folder: loadViewScene; a file: loadMapFileScene.
+ViewScene loadSceneFrom(const std::string& path, const ViewLoadOptions& options = {});
+
 /// Reads the points of an ASCII PLY file with float x, y, z and (optional) uchar red, green, blue
 /// vertex properties, as `dsmloop run` writes map.ply. Throws InputError naming the file.
 void readPlyPoints(const std::string& path, std::vector<Eigen::Vector3f>& points, std::vector<uint8_t>& grey);
