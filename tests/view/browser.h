@@ -26,8 +26,9 @@ inline std::string runChromium(const std::string& url, const std::string& extra,
   fs::remove_all(profile);
   fs::create_directories(profile);
   // The flags keep chromium off the network (this machine's is closed) and give it WebGL without
-  // a GPU; a fresh profile each time.
-  const std::string cmd = "timeout 120 '" + chromiumPath() +
+  // a GPU; a fresh profile each time. The bound is for a page that never settles: a live run
+  // under ThreadSanitizer on one CPU takes minutes.
+  const std::string cmd = "timeout 900 '" + chromiumPath() +
                           "' --headless --no-sandbox --disable-gpu --disable-quic --no-first-run "
                           "--disable-background-networking --disable-component-update --disable-sync "
                           "--enable-unsafe-swiftshader --use-angle=swiftshader --virtual-time-budget=5000 "
