@@ -100,11 +100,7 @@ ViewScene LiveView::snapshot(const System& system, const std::vector<FrameRef>& 
     const Keyframe& k = map.keyframe(i);
     s.keyframes.push_back(k.t_ns, k.T_world_cam);
     if (!k.dormant()) s.window.push_back(static_cast<int>(i));
-    for (const MapPoint& p : k.points) {
-      const Vec3 X = k.T_world_cam * (cam.unproject(Vec2(p.u, p.v)) / p.idepth);
-      s.points.push_back(X.cast<float>());
-      s.grey.push_back(static_cast<uint8_t>(std::clamp(static_cast<int>(p.intensity[4]), 0, 255)));
-    }
+    appendKeyframePoints(k, cam, s);
   }
   for (const FrameRef& f : frames)
     if (static_cast<size_t>(f.ref_kf) < map.size()) s.trajectory.push_back(f.t_ns, map.keyframe(static_cast<size_t>(f.ref_kf)).T_world_cam * f.T_ref_cam);

@@ -178,18 +178,7 @@ ViewScene loadViewScene(const std::string& out_dir, const ViewLoadOptions& optio
   const fs::path traj_path = dir / "trajectory.txt";
   if (fs::exists(traj_path) && fs::file_size(traj_path) > 0) s.trajectory = readTrajectory(traj_path.string(), TrajectoryFormat::Tum);
   if (fs::exists(dir / "map.ply")) readPlyPoints((dir / "map.ply").string(), s.points, s.grey);
-  if (s.points.size() > options.max_points && options.max_points > 0) {
-    // Every k-th point, evenly over the map.
-    const double step = static_cast<double>(s.points.size()) / static_cast<double>(options.max_points);
-    std::vector<Eigen::Vector3f> p;
-    std::vector<uint8_t> g;
-    for (size_t i = 0; i < options.max_points; ++i) {
-      const size_t k = static_cast<size_t>(i * step);
-      p.push_back(s.points[k]), g.push_back(s.grey[k]);
-    }
-    spdlog::info("view: {} of the {} map points shown (--max-points)", p.size(), s.points.size());
-    s.points.swap(p), s.grey.swap(g);
-  }
+  thinPoints(s, options.max_points);
   const auto by_time = indexByTime(s.keyframes);
   if (fs::exists(dir / "loops.csv")) {
     size_t unknown = 0;
@@ -267,6 +256,26 @@ ViewScene loadViewScene(const std::string& out_dir, const ViewLoadOptions& optio
   return s;
 }
 
+void appendKeyframePoints(const Keyframe& k, const PinholeCamera& cam, ViewScene& s) {
+  for (const MapPoint& p : k.points) {
+    s.points.push_back((k.T_world_cam * (cam.unproject(Vec2(p.u, p.v)) / p.idepth)).cast<float>());
+    s.grey.push_back(static_cast<uint8_t>(std::clamp(static_cast<int>(p.intensity[4]), 0, 255)));
+  }
+}
+
+void thinPoints(ViewScene& s, size_t max_points) {
+  if (max_points == 0 || s.points.size() <= max_points) return;
+  const double step = static_cast<double>(s.points.size()) / static_cast<double>(max_points);
+  std::vector<Eigen::Vector3f> p;
+  std::vector<uint8_t> g;
+  for (size_t i = 0; i < max_points; ++i) {
+    const size_t k = static_cast<size_t>(i * step);
+    p.push_back(s.points[k]), g.push_back(s.grey[k]);
+  }
+  spdlog::info("view: {} of the {} map points shown (--max-points)", p.size(), s.points.size());
+  s.points.swap(p), s.grey.swap(g);
+}
+
 ViewScene loadMapFileScene(const std::string& path, const ViewLoadOptions& options) {
   const MapFile m = readMapFile(path);
   ViewScene s;
@@ -275,22 +284,10 @@ ViewScene loadMapFileScene(const std::string& path, const ViewLoadOptions& optio
   s.ground_truth_note = "a map file: no trajectory or ground truth in it";
   for (const auto& k : m.keyframes) {
     s.keyframes.push_back(k->t_ns, k->T_world_cam);
-    for (const MapPoint& p : k->points) {
-      s.points.push_back((k->T_world_cam * (m.camera.unproject(Vec2(p.u, p.v)) / p.idepth)).cast<float>());
-      s.grey.push_back(static_cast<uint8_t>(std::clamp(static_cast<int>(p.intensity[4]), 0, 255)));
-    }
+    appendKeyframePoints(*k, m.camera, s);
   }
   for (const auto& [a, b] : m.loops) s.loops.emplace_back(a, b);
-  if (options.max_points > 0 && s.points.size() > options.max_points) {
-    const double step = static_cast<double>(s.points.size()) / static_cast<double>(options.max_points);
-    std::vector<Eigen::Vector3f> p;
-    std::vector<uint8_t> g;
-    for (size_t i = 0; i < options.max_points; ++i) {
-      const size_t k = static_cast<size_t>(i * step);
-      p.push_back(s.points[k]), g.push_back(s.grey[k]);
-    }
-    s.points.swap(p), s.grey.swap(g);
-  }
+  thinPoints(s, options.max_points);
   return s;
 }
 

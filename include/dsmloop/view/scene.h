@@ -14,6 +14,7 @@
 
 #include "dsmloop/io/camera.h"
 #include "dsmloop/io/trajectory.h"
+#include "dsmloop/mapping/map.h"
 
 namespace dsmloop::view {
 
@@ -43,6 +44,13 @@ struct ViewLoadOptions {
 /// (a missing one leaves its part empty). Throws InputError naming the file for a file that is
 /// there but cannot be read, and for a folder without keyframes.txt.
 ViewScene loadViewScene(const std::string& out_dir, const ViewLoadOptions& options = {});
+
+/// Appends a keyframe's points to the scene: in the world through the keyframe's pose and the
+/// map's camera, grey from the pattern's centre (as map.ply has them).
+void appendKeyframePoints(const Keyframe& keyframe, const PinholeCamera& camera, ViewScene& scene);
+
+/// Keeps at most max_points of the scene's points (0: all), every k-th, evenly over the map.
+void thinPoints(ViewScene& scene, size_t max_points);
 
 /// Reads a map file (`dsmloop run --save-map`): its points, keyframes, the loop edges; no
 /// trajectory, window or ground truth. Throws InputError naming the file.
