@@ -21,11 +21,7 @@ class MapSaver final : public dsmloop::RunObserver {
  public:
   explicit MapSaver(std::string path) : path_(std::move(path)) {}
   void finished(dsmloop::System& system) override {
-    const dsmloop::Vocabulary* vocab = system.vocabulary();
-    std::vector<std::pair<int, int>> loops;
-    if (const dsmloop::LoopCloser* lc = system.loopCloser()) loops = lc->acceptedLoops();
-    dsmloop::writeMapFile(path_, system.map(), system.camera(), vocab ? &system.database() : nullptr,
-                          vocab ? dsmloop::vocabularyFingerprint(*vocab) : 0, loops);
+    dsmloop::writeMapFile(path_, system);
     spdlog::info("map saved: {} ({} keyframes)", path_, system.map().size());
   }
 
@@ -53,7 +49,8 @@ struct RunArgs {
   int camera = 0, start = 0, end = -1, max_frames = -1, seed = -1, threads = -1;
   bool reverse = false, realtime = false, print_config = false, no_progress = false;
   bool view = false, view_wait = false;
-  std::string save_map;
+  std::string save_map, load_map;
+  bool localise_only = false;
   int view_port = 8080;
   std::string view_host = "127.0.0.1";
 };
@@ -85,6 +82,9 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
   cmd->add_option("--view-host", args->view_host, "Address --view listens on")->capture_default_str();
   cmd->add_flag("--view-wait", args->view_wait, "With --view: keep serving the final map after the run until Ctrl-C");
   cmd->add_option("--save-map", args->save_map, "Write the whole map to this file after the run (docs/run.md, \"Map files\")");
+  cmd->add_option("--load-map", args->load_map,
+                  "Start from this map file: the run is placed in it by place recognition, tracks against it and extends it (docs/run.md)");
+  cmd->add_flag("--localise-only", args->localise_only, "With --load-map: localise in the map without changing it");
   cmd->callback([args, &exit_code]() {
     dsmloop::RunConfig cfg;
     if (!args->config.empty()) dsmloop::loadOptionsFile(args->config, cfg);
@@ -101,7 +101,11 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     if (!args->loop.empty()) cfg.system.loop.enabled = args->loop == "on";
     if (!args->vocab.empty()) cfg.system.vocabulary = args->vocab;
     cfg.realtime = cfg.realtime || args->realtime;
+    if (!args->load_map.empty()) cfg.load_map = args->load_map;
+    cfg.localise_only = cfg.localise_only || args->localise_only;
     cfg.check();
+    if (cfg.localise_only && !args->save_map.empty())
+      throw dsmloop::InputError("run: --save-map with --localise-only: the loaded map is not changed, there is no new map to save");
     if (args->print_config) {
       std::printf("%s", dsmloop::jsonToYaml(dsmloop::optionsToJson(cfg)).c_str());
       exit_code = 0;
@@ -138,6 +142,14 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     else if (!s.initialised)
       std::printf("no map at the end of the sequence (%s; re-initialisation: %s)\n", s.lost ? "tracking was lost" : "not initialised",
                   dsmloop::toString(s.init_failure));
+    if (s.map_keyframes > 0) {
+      if (s.localised)
+        std::printf("localised in the map (%d keyframes) after %zu frames (%.2f s of the sequence, %.2f s of wall time); %zu of %zu tracked frames in the map's frame\n",
+                    s.map_keyframes, s.first_localised_frames, s.first_localised_seq_s, s.first_localised_wall_s, s.frames_in_map_frame,
+                    s.frames_tracked);
+      else
+        std::printf("never localised in the map (%d keyframes): the trajectory is in a frame of its own\n", s.map_keyframes);
+    }
     if (s.has_ape) std::printf("APE (Sim3-aligned) against the dataset's ground truth: rmse %.4f m over %zu poses\n", s.ape_rmse, s.ape_n);
     std::printf("results in %s\n", s.out_dir.c_str());
     if (live) {

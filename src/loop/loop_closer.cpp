@@ -75,10 +75,14 @@ Sim3 MapCorrection::forKeyframe(int id, int segment) const {
   // vertices are sorted by id: the keyframe itself, else the newest older vertex of its segment.
   auto it = std::lower_bound(vertices.begin(), vertices.end(), id, [](const Entry& e, int v) { return e.id < v; });
   if (it != vertices.end() && it->id == id) return it->C;
-  while (it != vertices.begin()) {
-    --it;
-    if (it->segment == segment) return it->C;
+  for (auto older = it; older != vertices.begin();) {
+    --older;
+    if (older->segment == segment) return older->C;
   }
+  // Older than every vertex of its segment (a segment's first keyframes may still be in the
+  // window when its first loop is closed): the oldest vertex of the segment's.
+  for (; it != vertices.end(); ++it)
+    if (it->segment == segment) return it->C;
   return Sim3();
 }
 
@@ -122,6 +126,7 @@ struct LoopCloser::Vertex {
   std::shared_ptr<const CompactImage> image;
   std::vector<int> neighbours;  ///< vertices linked by odometry or covisibility edges
   double depth = 1;  ///< median depth of its points, original units (sets its edges' translation sigma)
+  bool fixed = false;  ///< a loaded map's keyframe (addMapKeyframe): never moved
   /// Current pose: camera (current units) to world.
   Sim3 current() const { return S_world_cam * pureScale(1.0 / S_world_cam.scale()); }
 };
@@ -143,6 +148,20 @@ LoopCloser::~LoopCloser() {
 }
 
 void LoopCloser::addKeyframe(const Keyframe& kf, const PinholeCamera& camera) {
+  std::unique_ptr<Snapshot> s = snapshot(kf, camera);
+  std::unique_lock<std::mutex> lock(mutex_);
+  queue_.push_back(std::move(s));
+  wakeOrDrain(lock);
+}
+
+void LoopCloser::addMapKeyframe(const Keyframe& kf, const PinholeCamera& camera) {
+  const std::unique_ptr<Snapshot> s = snapshot(kf, camera);
+  std::lock_guard<std::mutex> lock(mutex_);
+  addVertex(*s, false);
+  vertices_.at(s->id)->fixed = true;
+}
+
+std::unique_ptr<LoopCloser::Snapshot> LoopCloser::snapshot(const Keyframe& kf, const PinholeCamera& camera) const {
   auto s = std::make_unique<Snapshot>();
   s->id = kf.id;
   s->segment = kf.segment;
@@ -180,9 +199,7 @@ void LoopCloser::addKeyframe(const Keyframe& kf, const PinholeCamera& camera) {
       if (k++ % dstride == 0) s->direct.points.push_back({p.u, p.v, p.idepth});
     }
   }
-  std::unique_lock<std::mutex> lock(mutex_);
-  queue_.push_back(std::move(s));
-  wakeOrDrain(lock);
+  return s;
 }
 
 void LoopCloser::wakeOrDrain(std::unique_lock<std::mutex>& lock) {
@@ -240,11 +257,12 @@ void LoopCloser::correctionApplied(int generation) {
     auto it = vertices_.find(e.id);
     if (it == vertices_.end()) continue;
     Vertex& v = *it->second;
+    v.segment = corr.mergedSegment(v.segment);
+    if (v.fixed) continue;
     const Sim3 S_new = e.C * v.S_world_cam;
     const double f = S_new.scale() / v.S_world_cam.scale();
     v.S_world_cam = S_new;
     rescale(v.view, v.points, v.direct, f);
-    v.segment = corr.mergedSegment(v.segment);
   }
   // Keyframes queued before the correction was applied were copied from the uncorrected map.
   for (auto& s : queue_) {
@@ -259,7 +277,7 @@ void LoopCloser::correctionApplied(int generation) {
   wakeOrDrain(lock);
 }
 
-void LoopCloser::addVertex(const Snapshot& s) {
+void LoopCloser::addVertex(const Snapshot& s, bool link_edges) {
   auto v = std::make_unique<Vertex>();
   v->id = s.id;
   v->segment = s.segment;
@@ -273,6 +291,10 @@ void LoopCloser::addVertex(const Snapshot& s) {
   BowVector bow;
   vocabulary_.transform(v->view.descriptors, bow, &v->view.features, kFeatureVectorDepth);
 
+  if (!link_edges) {
+    vertices_[v->id] = std::move(v);
+    return;
+  }
   const Sim3 P_new = v->current();
   // Odometry edge: the newest older vertex of the segment. Covisibility edges: older vertices of
   // the segment that see enough of the new vertex's points (searched among the newest ones).
@@ -461,7 +483,7 @@ bool LoopCloser::optimiseAndPost(int newest_loop_record, int64_t retired_ns) {
     ids.push_back(id);
     poses.push_back(v->S_world_cam);
   }
-  // Gauge: the oldest vertex of every connected part of the graph.
+  // Gauge: the oldest vertex of every connected part of the graph, and a loaded map's vertices.
   std::vector<int> parent(ids.size());
   std::iota(parent.begin(), parent.end(), 0);
   auto find = [&](int x) {
@@ -482,7 +504,7 @@ bool LoopCloser::optimiseAndPost(int newest_loop_record, int64_t retired_ns) {
   }
   std::vector<int> fixed;
   for (size_t i = 0; i < ids.size(); ++i)
-    if (find(static_cast<int>(i)) == static_cast<int>(i)) fixed.push_back(static_cast<int>(i));
+    if (find(static_cast<int>(i)) == static_cast<int>(i) || vertices_.at(ids[i])->fixed) fixed.push_back(static_cast<int>(i));
   Timer t;
   const PoseGraphResult res = optimisePoseGraph(poses, edges, fixed, options_.graph);
   const double ms = t.elapsedMs();
@@ -530,7 +552,7 @@ bool LoopCloser::optimiseAndPost(int newest_loop_record, int64_t retired_ns) {
   corr.generation = ++generation_;
   for (size_t i = 0; i < ids.size(); ++i) {
     const Vertex& v = *vertices_.at(ids[i]);
-    corr.vertices.push_back({v.id, v.segment, res.S_world_cam[i] * v.S_world_cam.inverse()});
+    corr.vertices.push_back({v.id, v.segment, v.fixed ? Sim3() : res.S_world_cam[i] * v.S_world_cam.inverse()});
   }
   if (newest_loop_record >= 0) {
     const LoopRecord& r = records_[static_cast<size_t>(newest_loop_record)];

@@ -8,6 +8,7 @@
 
 #include "dsmloop/io/image_header.h"
 #include "dsmloop/util/atomic_file.h"
+#include "dsmloop/system/system.h"
 #include "dsmloop/util/error.h"
 
 namespace dsmloop {
@@ -297,6 +298,12 @@ MapFile parseMapFile(const std::vector<char>& all, const std::string& path) {
   }
   if (!r.done()) r.fail("bytes after the end");
   return m;
+}
+
+void writeMapFile(const std::string& path, const System& system) {
+  const Vocabulary* vocab = system.vocabulary();
+  writeMapFile(path, system.map(), system.camera(), vocab ? &system.database() : nullptr, vocab ? vocabularyFingerprint(*vocab) : 0,
+               system.acceptedLoops());
 }
 
 void loadMapDatabase(const MapFile& map, const Vocabulary& vocabulary, KeyframeDatabase& database, const std::string& source) {

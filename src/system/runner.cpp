@@ -2,6 +2,7 @@
 #include "dsmloop/util/atomic_file.h"
 
 #include "dsmloop/loop/loop_io.h"
+#include "dsmloop/system/map_file.h"
 
 #include <spdlog/spdlog.h>
 
@@ -96,7 +97,17 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     else
       spdlog::info("photometric calibration: {} present, not applied (photometric: false)", parts);
   }
-  System system(cam, config.system);
+  // A map to start from: its camera (the focal lengths as its BA refined them) is the one its
+  // points are consistent with.
+  std::optional<MapFile> loaded;
+  PinholeCamera system_cam = cam;
+  if (!config.load_map.empty()) {
+    loaded = readMapFile(config.load_map);
+    system_cam = loaded->camera;
+    spdlog::info("map {}: {} keyframes, camera {}x{} fx {:.2f} (the dataset's fx {:.2f}){}", config.load_map, loaded->keyframes.size(),
+                 system_cam.width, system_cam.height, system_cam.fx, cam.fx, config.localise_only ? ", localisation only" : "");
+  }
+  System system(system_cam, config.system);
   // Place recognition: the shipped vocabulary unless another file is named ("none": off).
   Vocabulary vocabulary;
   std::string vocab_path;
@@ -108,6 +119,12 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
       vocabulary = Vocabulary::load(vocab_path);
       system.setVocabulary(&vocabulary);
     }
+  }
+  if (loaded) {
+    if (!system.vocabulary())
+      throw InputError(config.load_map, "a map can only be used with place recognition (no vocabulary: pass --vocab FILE)");
+    system.loadMap(std::move(*loaded), config.localise_only, config.load_map);
+    loaded.reset();
   }
   if (observer) observer->started(system, cam, path);
   Progress bar("frames", ds->size(), progress);
@@ -203,6 +220,22 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   sum.wall_s = wall;
   sum.fps = wall > 0 ? static_cast<double>(done) / wall : 0.0;
   sum.out_dir = out_dir;
+  const System::Localisation& loc = system.localisation();
+  sum.map_keyframes = loc.map_keyframes;
+  if (loc.map_keyframes > 0) {
+    sum.localised = loc.first_frames.has_value();
+    sum.first_localised_frames = loc.first_frames.value_or(0);
+    sum.first_localised_index = loc.first_frame_index;
+    sum.first_localised_wall_s = loc.first_wall_s;
+    if (sum.localised && sum.first_localised_frames > 0 && sum.first_localised_frames <= system.frames().size())
+      sum.first_localised_seq_s = std::abs(nsToSec(system.frames()[sum.first_localised_frames - 1].t_ns - system.frames().front().t_ns));
+    for (const FrameRecord& r : system.frames())
+      if (r.tracked && r.ref_kf >= 0 && system.inMapFrame(system.map().keyframe(static_cast<size_t>(r.ref_kf)))) ++sum.frames_in_map_frame;
+    if (sum.frames_in_map_frame < sum.frames_tracked)
+      spdlog::warn("{} of {} tracked frames were never placed in the loaded map: their poses are in a frame of their own, not the map's "
+                   "(run.json \"localisation\")",
+                   sum.frames_tracked - sum.frames_in_map_frame, sum.frames_tracked);
+  }
   sum.fx_given = cam.fx;
   sum.fx_refined = used.fx;
 
@@ -300,6 +333,21 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   }
   j["corners"] = {{"enabled", config.system.corners}, {"detected", corners}, {"points_from_corners", corner_points},
                   {"share_of_points", sum.points ? static_cast<double>(corner_points) / static_cast<double>(sum.points) : 0.0}};
+  if (sum.map_keyframes > 0) {
+    nlohmann::json l = {{"map", config.load_map},
+                        {"localise_only", loc.localise_only},
+                        {"map_keyframes", sum.map_keyframes},
+                        {"localised", sum.localised},
+                        {"frames_in_map_frame", sum.frames_in_map_frame},
+                        {"share_in_map_frame", sum.frames_tracked ? static_cast<double>(sum.frames_in_map_frame) / static_cast<double>(sum.frames_tracked) : 0.0}};
+    if (sum.localised) {
+      l["first_localised_frames"] = sum.first_localised_frames;
+      l["first_localised_index"] = sum.first_localised_index;
+      l["first_localised_wall_s"] = sum.first_localised_wall_s;
+      l["first_localised_sequence_s"] = sum.first_localised_seq_s;
+    }
+    j["localisation"] = l;
+  }
   if (auto gt = ds->groundTruth(); gt && traj.size() >= 3) {
     try {
       EvalOptions eo;

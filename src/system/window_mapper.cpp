@@ -243,11 +243,13 @@ void WindowMapper::optimiseWindow() {
   const size_t n_fixed = win.size() > 2 ? static_cast<size_t>(options_.fixed_keyframes) : 1;
   for (size_t i = 0; i < win.size(); ++i) win[i]->fixed = (i < n_fixed);
   const size_t n_window = win.size();
-  const std::vector<Keyframe*> cov = covisible(*win.back(), win);
-  for (Keyframe* k : cov) {
-    k->fixed = true;
-    win.push_back(k);
-  }
+  std::vector<Keyframe*> cov = covisible(*win.back(), win), frozen;
+  for (Keyframe* k : cov) k->fixed = true;
+  // A loaded map's keyframes with --localise-only: targets only (after the anchors).
+  const auto is_frozen = [this](const Keyframe* k) { return k->id < frozen_below_; };
+  std::copy_if(cov.begin(), cov.end(), std::back_inserter(frozen), is_frozen);
+  cov.erase(std::remove_if(cov.begin(), cov.end(), is_frozen), cov.end());
+  for (Keyframe* k : cov) win.push_back(k);
   // Anchors: the newest keyframes that left the window (and are not covisible ones), fixed, as
   // targets of the window's points only (their own points stay out, as DSM keeps old keyframes
   // as fixed targets): the window's scale is held by several fixed poses along the path just
@@ -256,11 +258,13 @@ void WindowMapper::optimiseWindow() {
   for (size_t i = map_.size(); i-- > 0 && n_anchor < options_.anchor_keyframes;) {
     Keyframe& k = map_.keyframe(i);
     if (k.segment != segment_) break;
-    if (std::find(win.begin(), win.end(), &k) != win.end()) continue;
+    if (std::find(win.begin(), win.end(), &k) != win.end() || std::find(frozen.begin(), frozen.end(), &k) != frozen.end()) continue;
     k.fixed = true;
     win.push_back(&k);
     ++n_anchor;
   }
+  for (Keyframe* k : frozen) win.push_back(k);
+  const size_t targets_only = static_cast<size_t>(n_anchor) + frozen.size();
   for (Keyframe* k : win) {
     if (k->dormant()) {  // re-enters the window
       if (k->image.empty()) k->image = k->compact_image->decode();
@@ -268,9 +272,9 @@ void WindowMapper::optimiseWindow() {
     }
     k->last_used = map_.size();
   }
-  if (ba_hook_) ba_hook_(win, static_cast<size_t>(n_anchor));
+  if (ba_hook_) ba_hook_(win, targets_only);
   const BundleAdjustmentReport rep =
-      bundleAdjust(win, cam_, options_.ba, static_cast<size_t>(n_anchor), options_.ba.focal_prior > 0 ? &focal_log_scale_ : nullptr);
+      bundleAdjust(win, cam_, options_.ba, targets_only, options_.ba.focal_prior > 0 && !focal_held_ ? &focal_log_scale_ : nullptr);
   spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes, focal info {:.3g} focal x{:.4f}",
                 win.size(), rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations,
                 rep.passes, rep.focal_information, std::exp(focal_log_scale_));
@@ -283,6 +287,7 @@ void WindowMapper::optimiseWindow() {
   }
   // Remove outlier points from the window keyframes.
   for (Keyframe* k : win) {
+    if (is_frozen(k)) continue;
     auto& ps = k->points;
     ps.erase(std::remove_if(ps.begin(), ps.end(), [](const MapPoint& p) { return p.outlier; }), ps.end());
   }
@@ -330,6 +335,14 @@ std::unique_ptr<Tracker> WindowMapper::makeTracker(Keyframe& ref, const std::vec
   auto tracker = std::make_unique<Tracker>(cam, options_.tracker);
   tracker->setReference(&ref.pyramid, pts);
   return tracker;
+}
+
+void WindowMapper::adoptLoadedMap(int n, bool frozen) {
+  left_window_.assign(static_cast<size_t>(n), true);
+  reuse_horizon_ = std::max(reuse_horizon_, n - 1);
+  frozen_below_ = frozen ? n : 0;
+  focal_held_ = true;
+  for (int i = 0; i < n; ++i) map_.keyframe(static_cast<size_t>(i)).fixed = true;
 }
 
 void WindowMapper::fixAllKeyframes() {

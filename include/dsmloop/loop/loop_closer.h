@@ -137,7 +137,8 @@ struct MapCorrection {
   std::vector<std::pair<int, int>> segment_merges;  ///< (old segment, new segment): relabel
   /// The correction of a keyframe: its own when it is a vertex, else the newest vertex's of its
   /// segment that is older than it (a keyframe made while the optimisation ran follows its
-  /// reference), else identity.
+  /// reference), else the oldest vertex's of its segment (a segment's first keyframes can still
+  /// be in the window at its first loop), else identity.
   Sim3 forKeyframe(int id, int segment) const;
   /// The segment a keyframe belongs to after the merges.
   int mergedSegment(int segment) const;
@@ -160,6 +161,10 @@ class LoopCloser {
   /// Mapping thread: `kf` has left the active window (its points are final). Copies what the
   /// closer needs; never blocks on verification.
   void addKeyframe(const Keyframe& kf, const PinholeCamera& camera);
+  /// A keyframe of a map loaded from a file (`--load-map`; before the first addKeyframe): a
+  /// vertex held fixed in every optimisation (the loaded map keeps its frame and scale; its own
+  /// pose-graph edges are not in the file), a candidate for the queries, never a query itself.
+  void addMapKeyframe(const Keyframe& kf, const PinholeCamera& camera);
   /// The correction waiting to be applied (a copy), if any. Any thread.
   std::optional<MapCorrection> pendingCorrection() const;
   /// Call once the System has applied the pending correction to the map (mapper idle).
@@ -191,7 +196,10 @@ class LoopCloser {
   void drainInline(std::unique_lock<std::mutex>& lock);
   /// Processes one snapshot (lock held by caller released inside for the heavy parts).
   void process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mutex>& lock);
-  void addVertex(const Snapshot& s);
+  /// The closer's copy of a keyframe.
+  std::unique_ptr<Snapshot> snapshot(const Keyframe& kf, const PinholeCamera& camera) const;
+  /// `link`: with odometry and covisibility edges to the older vertices of its segment.
+  void addVertex(const Snapshot& s, bool link = true);
   std::vector<std::pair<int, double>> queryCandidates(const Snapshot& s) const;
   /// Runs the pose graph over every vertex and edge; posts the correction unless rolled back.
   /// Returns false when the newest loop edge was rejected.

@@ -78,6 +78,11 @@ class FrameTracker {
   std::optional<SE3> adoptReference();
 
   bool initialised() const { return state_ == State::Tracking; }
+  /// The map segment the frames go into now.
+  int segment() const { return segment_; }
+  /// Before the first frame: the first segment this tracker starts (a loaded map holds the
+  /// lower ones).
+  void startSegmentsAt(int segment) { segment_ = segment; }
   const std::vector<FrameRecord>& frames() const { return frames_; }
   /// After a loop correction was applied to the map's keyframes (mapper idle): the frames follow
   /// their reference keyframes (relative translations times the keyframe's scale factor, by

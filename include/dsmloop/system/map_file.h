@@ -25,6 +25,8 @@ namespace dsmloop {
 
 inline constexpr uint32_t kMapFileVersion = 1;
 
+class System;
+
 struct MapFile {
   PinholeCamera camera;
   uint64_t vocabulary_fingerprint = 0;
@@ -41,6 +43,10 @@ uint64_t vocabularyFingerprint(const Vocabulary& vocabulary);
 /// Throws InputError naming the file when it cannot be written.
 void writeMapFile(const std::string& path, const Map& map, const PinholeCamera& camera, const KeyframeDatabase* database,
                   uint64_t vocabulary_fingerprint, const std::vector<std::pair<int, int>>& loops);
+
+/// Writes a finished System's map (after System::finish()): its keyframes, the refined camera, the
+/// database and fingerprint when it has a vocabulary, the accepted loops (a loaded map's too).
+void writeMapFile(const std::string& path, const System& system);
 
 /// Reads a map file. Throws InputError naming the file for anything else than a whole map file of
 /// this version: not a map file, another version, truncated, checksum mismatch, numbers out of

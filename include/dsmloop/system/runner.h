@@ -23,17 +23,23 @@ struct RunConfig {
   /// tracking, mapping and loop threads. 0: one per core. The deterministic mode gives the same
   /// trajectory for every value (tested).
   int threads = 0;
+  /// A map file to start from (`--load-map`, system.h System::loadMap): the run is placed in it
+  /// and tracks against it. "" : none.
+  std::string load_map;
+  /// With load_map: the loaded map is not changed (`--localise-only`).
+  bool localise_only = false;
 
   template <class V>
   void visit(V& v) {
     v("dataset", dataset); v("system", system); v("realtime", realtime); v("queue_capacity", queue_capacity);
-    v("photometric", photometric); v("threads", threads);
+    v("photometric", photometric); v("threads", threads); v("load_map", load_map); v("localise_only", localise_only);
   }
   void check() const {
     dataset.check();
     system.check();
     requireOption(queue_capacity >= 1, "queue_capacity", "must be >= 1");
     requireOption(threads >= 0 && threads <= 256, "threads", "must be in [0, 256] (0: one per core)");
+    requireOption(!localise_only || !load_map.empty(), "localise_only", "needs a map to localise in (load_map, --load-map FILE)");
   }
 };
 
@@ -53,6 +59,14 @@ struct RunSummary {
   double ape_rmse = 0;   ///< against the dataset's ground truth (Sim(3) aligned), when it has one
   size_t ape_n = 0;
   std::string out_dir;
+  // With a loaded map (RunConfig::load_map): the keyframes loaded, whether and when the session was
+  // first placed in the map (frames given by then, the newest one's index, wall seconds from the
+  // first frame), and the tracked frames whose poses are in the map's frame at the end.
+  int map_keyframes = 0;
+  bool localised = false;
+  size_t first_localised_frames = 0, first_localised_index = 0;
+  double first_localised_wall_s = 0, first_localised_seq_s = 0;  ///< wall time; sequence time from the first frame
+  size_t frames_in_map_frame = 0;
 };
 
 /// Watches a run as it goes (`dsmloop run --view`: view/live_view.h). Every call comes from the

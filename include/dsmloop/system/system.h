@@ -6,6 +6,7 @@
 // The System is the thin owner of the parts: the FrameTracker (per frame, caller's thread), the
 // WindowMapper (per keyframe, mapping thread), the KeyframeHandoff between them (the Map, the
 // job inbox, the published reference) and the mapping thread itself.
+#include <chrono>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -20,6 +21,7 @@
 #include "dsmloop/place/vocabulary.h"
 #include "dsmloop/system/frame_tracker.h"
 #include "dsmloop/system/keyframe_handoff.h"
+#include "dsmloop/system/map_file.h"
 #include "dsmloop/system/system_options.h"
 #include "dsmloop/system/window_mapper.h"
 #include "dsmloop/util/timer.h"
@@ -45,6 +47,34 @@ class System {
   const KeyframeDatabase& database() const { return mapper_->database(); }
   /// The vocabulary given to setVocabulary (nullptr: none).
   const Vocabulary* vocabulary() const { return vocabulary_; }
+  /// Starts from a saved map (`dsmloop run --load-map`): call once, after setVocabulary, before
+  /// the first frame. The map's keyframes join the map as they are (ids 0 to n - 1, retired,
+  /// fixed), its BoW vectors the keyframe database, and the loop closer takes them as vertices
+  /// held fixed in every pose-graph optimisation: the session starts a map segment of its own and
+  /// is placed in the loaded map by a loop to it (place recognition + the loop verification),
+  /// after which it tracks against the loaded keyframes (DSM's reuse) and extends the map, in the
+  /// loaded map's frame and scale. `localise_only`: the loaded keyframes' points are constants too
+  /// (window BAs take them as targets only): the loaded map is not changed. The map's focal
+  /// lengths are kept (no self-calibration after a load). Throws InputError
+  /// naming `source` when the map cannot be used here: no vocabulary or loop closer, another
+  /// vocabulary, no place database, another image size than the camera's.
+  void loadMap(MapFile map, bool localise_only, const std::string& source);
+  /// With a loaded map: where this session stands in it.
+  struct Localisation {
+    int map_keyframes = 0;  ///< keyframes loaded (ids 0 to map_keyframes - 1); 0: no map loaded
+    bool localise_only = false;
+    /// When the tracked segment first joined the loaded map's (a loop to it applied): the frames
+    /// given to the system by then, the newest one's index, and the wall time since the first.
+    std::optional<size_t> first_frames;
+    size_t first_frame_index = 0;
+    double first_wall_s = 0;
+  };
+  const Localisation& localisation() const { return localisation_; }
+  /// Whether a keyframe is in the loaded map's frame (its segment is one of the map's); without a
+  /// loaded map, true.
+  bool inMapFrame(const Keyframe& kf) const;
+  /// The map's accepted loop edges (keyframe ids): a loaded map's, then this session's.
+  std::vector<std::pair<int, int>> acceptedLoops() const;
   /// Waits for the mapping thread to finish its work; call before reading the results.
   void finish();
   /// For benchmarks: called (in the mapping thread) just before each window BA with its
@@ -100,6 +130,10 @@ class System {
   std::unique_ptr<LoopCloser> loop_;  ///< after mapper_: destroyed (thread joined) before it
   KeyframeFinalHook user_final_hook_;
   const Vocabulary* vocabulary_ = nullptr;
+  Localisation localisation_;
+  std::vector<int> map_segments_;                 ///< segments of the loaded keyframes (sorted)
+  std::vector<std::pair<int, int>> loaded_loops_;  ///< the loaded map's loop edges
+  std::optional<std::chrono::steady_clock::time_point> first_frame_time_;
   bool in_add_frame_ = false;  ///< deterministic mode: inside addFrame (runWhenMapperIdle queues)
   std::thread mapping_thread_;
 };

@@ -63,6 +63,14 @@ class WindowMapper {
   PinholeCamera camera() const;
   void setVocabulary(const Vocabulary* vocabulary) { vocabulary_ = vocabulary; }
   const KeyframeDatabase& database() const { return database_; }
+  /// Mapper idle only (a map being loaded).
+  KeyframeDatabase& database() { return database_; }
+  /// A map loaded from a file (mapper idle, before the first frame): its keyframes, ids 0 to
+  /// n - 1, are in the map already. They count as retired (the final hook never sees them) and as
+  /// consistent for the reuse gate; with `frozen` (--localise-only) their points are constants:
+  /// a window BA takes them as targets only, as the anchors. The focal lengths are the map's from
+  /// then on (no self-calibration: the loaded points are consistent with them).
+  void adoptLoadedMap(int n, bool frozen);
   void setBundleAdjustmentHook(BundleAdjustmentHook hook) { ba_hook_ = std::move(hook); }
   void setKeyframeFinalHook(KeyframeFinalHook hook) { final_hook_ = std::move(hook); }
   /// With loop closing on: the covisible part of the window takes only keyframes at most
@@ -112,6 +120,8 @@ class WindowMapper {
   int segment_ = 0;
   std::vector<Keyframe*> window_;  ///< active window of the current segment, by id
   int reuse_recent_ = -1, reuse_horizon_ = -1;  ///< see setReuseGate
+  int frozen_below_ = 0;  ///< keyframes with smaller ids are targets only (adoptLoadedMap)
+  bool focal_held_ = false;  ///< a loaded map's camera: no focal self-calibration (adoptLoadedMap)
   std::vector<bool> left_window_;  ///< by keyframe id: found outside the window (final hook called)
   KeyframeDatabase database_;
 };
