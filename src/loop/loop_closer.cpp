@@ -438,8 +438,9 @@ void LoopCloser::process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mute
     e.record = static_cast<int>(records_.size()) - 1;
     edges_.push_back(e);
     // A loop the map already agrees with (an earlier correction closed it, or there is no drift)
-    // joins the graph without an optimisation of its own.
-    if (chi2(e) < options_.graph.tls_chi2) {
+    // joins the graph without an optimisation of its own; across segments it still goes through
+    // one, whose correction merges them.
+    if (m.segment == q.segment && chi2(e) < options_.graph.tls_chi2) {
       records_.back().accepted = true;
       ++stats_.accepted;
       ++stats_.consistent_loops;

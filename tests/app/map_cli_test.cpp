@@ -1,5 +1,6 @@
 // `dsmloop run --save-map`: the map file of a real run holds what the run's other outputs say
-// (keyframes and their poses, points, loops), and a bad path is one line before any work.
+// (keyframes and their poses, points, loops); `--load-map` of it places the same sequence in it;
+// a bad file or combination is one line.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -51,6 +52,37 @@ TEST(MapCli, SavedMapMatchesTheRunsOutputs) {
   const auto bad = runDsmloop("view " + (dir / "out" / "run.json").string() + " --html " + (dir / "bad.html").string(), false);
   EXPECT_EQ(bad.code, 2);
   EXPECT_NE(bad.err.find("not a dsmloop map file"), std::string::npos) << bad.err;
+
+  // The same sequence again, in the saved map: placed in it, every frame in the map's frame.
+  const auto again = runDsmloop("run " + (dir / "seq").string() + " --out " + (dir / "again").string() + " --no-progress --load-map " +
+                                (dir / "room.map").string());
+  ASSERT_EQ(again.code, 0) << again.out << again.err;
+  EXPECT_NE(again.out.find("localised in the map (" + std::to_string(m.keyframes.size()) + " keyframes)"), std::string::npos) << again.out;
+  const nlohmann::json aj = nlohmann::json::parse(slurpFile(dir / "again" / "run.json"));
+  EXPECT_TRUE(aj["localisation"]["localised"].get<bool>());
+  EXPECT_EQ(aj["localisation"]["frames_in_map_frame"].get<size_t>(), aj["frames_tracked"].get<size_t>());
+  EXPECT_EQ(aj["localisation"]["map_keyframes"].get<size_t>(), m.keyframes.size());
+  EXPECT_GT(aj["keyframes"].get<size_t>(), m.keyframes.size());  // the loaded keyframes, then this session's
+  EXPECT_NE(slurpFile(dir / "again" / "config.yaml").find("load_map: "), std::string::npos);
+
+  // Bad combinations and files: one line each, exit 2, before any work.
+  const std::string seq = "run " + (dir / "seq").string() + " --no-progress --out " + (dir / "bad").string();
+  const struct {
+    std::string args, message;
+  } cases[] = {
+      {" --localise-only", "needs a map to localise in"},
+      {" --load-map " + (dir / "room.map").string() + " --localise-only --save-map " + (dir / "x.map").string(), "no new map to save"},
+      {" --load-map " + (dir / "out" / "run.json").string(), "not a dsmloop map file"},
+      {" --load-map " + (dir / "none.map").string(), "none.map"},
+      {" --load-map " + (dir / "room.map").string() + " --vocab none", "place recognition"},
+      {" --load-map " + (dir / "room.map").string() + " --loop off", "loop closure"},
+  };
+  for (const auto& c : cases) {
+    const auto r = runDsmloop(seq + c.args, false);
+    EXPECT_EQ(r.code, 2) << c.args << "\n" << r.err;
+    EXPECT_NE(r.err.find(c.message), std::string::npos) << c.args << "\n" << r.err;
+  }
+  EXPECT_FALSE(fs::exists(dir / "x.map"));
   fs::remove_all(dir);
 }
 
