@@ -135,6 +135,22 @@ double Tracker::evaluate(const ImagePyramid& cur, int level, const SE3& T, doubl
   return energy;
 }
 
+std::vector<Eigen::Vector3f> Tracker::pointsInView(const SE3& T_cur_ref) const {
+  std::vector<Eigen::Vector3f> out;
+  if (levels_.empty()) return out;
+  const PinholeCamera& c = cams_[0];
+  const Eigen::Matrix3f R = T_cur_ref.rotation().cast<float>();
+  const Eigen::Vector3f t = T_cur_ref.translation().cast<float>();
+  out.reserve(levels_[0].size());
+  for (const LevelPoint& p : levels_[0]) {
+    if (p.idepth <= 0) continue;
+    const Eigen::Vector3f X = R * (p.ray / p.idepth) + t;
+    if (X.z() <= 1e-6f) continue;
+    if (c.inImage(c.project(X.cast<double>()), 0)) out.push_back(X);
+  }
+  return out;
+}
+
 double Tracker::coarseCost(const ImagePyramid& cur, const SE3& T_cur_ref, double a, double b) const {
   const int level = static_cast<int>(levels_.size()) - 1;
   int n_in = 0, n_tot = 0;

@@ -19,6 +19,16 @@ FrameTracker::FrameTracker(const PinholeCamera& camera, const SystemOptions& opt
   initializer_ = std::make_unique<Initializer>(cam_, options_.init);
 }
 
+std::vector<Eigen::Vector3f> FrameTracker::latestTrackedPoints() const {
+  if (frames_.empty() || !tracker_ || !ref_ptr_) return {};
+  const FrameRecord& r = frames_.back();
+  if (!r.tracked) return {};
+  // Against the reference it was tracked against, or the keyframe it became (adopted since).
+  if (r.ref_kf == ref_ptr_->id) return tracker_->pointsInView(r.T_ref_cam.inverse());
+  if (r.keyframe && ref_ptr_->frame_index == r.index) return tracker_->pointsInView(SE3());
+  return {};
+}
+
 std::optional<SE3> FrameTracker::adoptReference() {
   std::optional<ReferenceUpdate> up = handoff_.takePublished();
   if (!up) return std::nullopt;

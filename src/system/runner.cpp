@@ -287,11 +287,12 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   }
   j["dormant_keyframes"] = dormant;  // keyframes whose pyramid and raw image are released at the end
   {
-    // The window at the end (the keyframes that still hold their images): `dsmloop view` draws it.
-    nlohmann::json w = nlohmann::json::array();
-    for (size_t i = 0; i < system.map().size(); ++i)
-      if (!system.map().keyframe(i).dormant()) w.push_back(system.map().keyframe(i).t_ns);
+    // The window at the end and the newest keyframe's covisible keyframes: `dsmloop view` draws them.
+    nlohmann::json w = nlohmann::json::array(), c = nlohmann::json::array();
+    for (const int id : system.windowKeyframes()) w.push_back(system.map().keyframe(static_cast<size_t>(id)).t_ns);
+    for (const int id : system.covisibleKeyframes()) c.push_back(system.map().keyframe(static_cast<size_t>(id)).t_ns);
     j["window_t_ns"] = w;
+    j["covisible_t_ns"] = c;
   }
   {
     // What the keyframes of the final map hold, by part (MiB), and the resident memory during the run.

@@ -337,6 +337,12 @@ std::unique_ptr<Tracker> WindowMapper::makeTracker(Keyframe& ref, const std::vec
   return tracker;
 }
 
+std::vector<int> WindowMapper::windowIds() const {
+  std::vector<int> ids;
+  for (const Keyframe* k : window_) ids.push_back(k->id);
+  return ids;
+}
+
 void WindowMapper::adoptLoadedMap(int n, bool frozen) {
   left_window_.assign(static_cast<size_t>(n), true);
   reuse_horizon_ = std::max(reuse_horizon_, n - 1);
@@ -427,6 +433,8 @@ void WindowMapper::mapKeyframe(KeyframeJob job) {
   // The covisible keyframes of the new keyframe after its BA: for the place database and the
   // new tracking reference (the same window and poses for both).
   const std::vector<Keyframe*> cov = covisible(kf, win);
+  covisible_ids_.clear();
+  for (const Keyframe* k : cov) covisible_ids_.push_back(k->id);
   if (vocabulary_) {
     std::vector<Keyframe*> near = win;
     for (Keyframe* k : cov) near.push_back(k);

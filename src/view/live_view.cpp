@@ -55,10 +55,11 @@ void LiveView::frameDone(System& system, size_t frames_done) {
   const double wait = std::max(options_.interval_s, cost_s_.load() / std::max(options_.max_share, 1e-3));
   next_ = now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(std::chrono::duration<double>(wait));
   std::vector<FrameRef> frames = frameRefs(system);
+  std::vector<Eigen::Vector3f> tracked = system.trackedPoints();
   const System* sys = &system;
-  system.runWhenMapperIdle([this, sys, frames = std::move(frames), frames_done]() {
+  system.runWhenMapperIdle([this, sys, frames = std::move(frames), tracked = std::move(tracked), frames_done]() {
     Timer t;
-    ViewScene s = snapshot(*sys, frames, static_cast<int64_t>(frames_done), false);
+    ViewScene s = snapshot(*sys, frames, tracked, static_cast<int64_t>(frames_done), false);
     cost_s_ = t.elapsedMs() * 1e-3;
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -76,12 +77,13 @@ void LiveView::finished(System& system) {
     std::unique_lock<std::mutex> lock(mutex_);
     cv_.wait(lock, [this] { return !pending_.has_value() && !in_flight_; });
   }
-  const ViewScene s = snapshot(system, frameRefs(system), static_cast<int64_t>(system.frames().size()), true);
+  const ViewScene s = snapshot(system, frameRefs(system), system.trackedPoints(), static_cast<int64_t>(system.frames().size()), true);
   server_.publish(sceneToJson(s));
   ++published_;
 }
 
-ViewScene LiveView::snapshot(const System& system, const std::vector<FrameRef>& frames, int64_t frames_done, bool finished) const {
+ViewScene LiveView::snapshot(const System& system, const std::vector<FrameRef>& frames, const std::vector<Eigen::Vector3f>& tracked,
+                             int64_t frames_done, bool finished) const {
   ViewScene s;
   s.title = title_;
   s.finished = finished;
@@ -99,12 +101,22 @@ ViewScene LiveView::snapshot(const System& system, const std::vector<FrameRef>& 
   for (size_t i = 0; i < map.size(); ++i) {
     const Keyframe& k = map.keyframe(i);
     s.keyframes.push_back(k.t_ns, k.T_world_cam);
-    if (!k.dormant()) s.window.push_back(static_cast<int>(i));
     appendKeyframePoints(k, cam, s);
   }
+  // Keyframe ids are their indices in the map.
+  for (const int id : system.windowKeyframes())
+    if (id >= 0 && static_cast<size_t>(id) < map.size()) s.window.push_back(id);
+  for (const int id : system.covisibleKeyframes())
+    if (id >= 0 && static_cast<size_t>(id) < map.size()) s.covisible.push_back(id);
   for (const FrameRef& f : frames)
     if (static_cast<size_t>(f.ref_kf) < map.size()) s.trajectory.push_back(f.t_ns, map.keyframe(static_cast<size_t>(f.ref_kf)).T_world_cam * f.T_ref_cam);
-  if (!s.trajectory.empty()) s.current = s.trajectory.T_world_cam.back();
+  if (!s.trajectory.empty()) {
+    s.current = s.trajectory.T_world_cam.back();
+    s.tracked.reserve(tracked.size());
+    const Eigen::Matrix3f R = s.current->rotation().cast<float>();
+    const Eigen::Vector3f t = s.current->translation().cast<float>();
+    for (const Eigen::Vector3f& p : tracked) s.tracked.push_back(R * p + t);
+  }
   if (const LoopCloser* loops = system.loopCloser())
     for (const auto& [q, m] : loops->acceptedLoops())
       if (q >= 0 && m >= 0 && static_cast<size_t>(q) < map.size() && static_cast<size_t>(m) < map.size()) s.loops.emplace_back(q, m);

@@ -220,10 +220,14 @@ ViewScene loadViewScene(const std::string& out_dir, const ViewLoadOptions& optio
       s.camera.fx = num("fx", 0), s.camera.fy = num("fy", 0), s.camera.cx = num("cx", 0), s.camera.cy = num("cy", 0);
       s.camera.width = static_cast<int>(num("width", 0)), s.camera.height = static_cast<int>(num("height", 0));
     }
-    if (j.contains("window_t_ns") && j["window_t_ns"].is_array())
-      for (const auto& t : j["window_t_ns"])
-        if (t.is_number_integer())
-          if (auto it = by_time.find(t.get<int64_t>()); it != by_time.end()) s.window.push_back(it->second);
+    auto indices = [&](const char* key, std::vector<int>& out) {
+      if (j.contains(key) && j[key].is_array())
+        for (const auto& t : j[key])
+          if (t.is_number_integer())
+            if (auto it = by_time.find(t.get<int64_t>()); it != by_time.end()) out.push_back(it->second);
+    };
+    indices("window_t_ns", s.window);
+    indices("covisible_t_ns", s.covisible);
   }
   // Ground truth: as given, else the dataset's when its folder is there.
   std::string gt_source = options.ground_truth;
@@ -362,6 +366,8 @@ nlohmann::json sceneToJson(const ViewScene& s) {
   for (const auto& [a, b] : s.loops) loops.push_back({a, b});
   j["loops"] = loops;
   j["window"] = s.window;
+  j["covisible"] = s.covisible;
+  j["tracked"] = {{"count", s.tracked.size()}, {"xyz", base64(s.tracked.data(), s.tracked.size() * sizeof(Eigen::Vector3f))}};
   if (s.current) {
     Trajectory c;
     c.push_back(0, *s.current);

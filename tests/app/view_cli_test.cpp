@@ -157,8 +157,13 @@ TEST(ViewCli, LiveRunInABrowser) {
   EXPECT_EQ(st["points"], rj["points"]) << st.dump();
   EXPECT_EQ(st["keyframes"], rj["keyframes"]) << st.dump();
   EXPECT_EQ(st["window"], rj["window_t_ns"].size()) << st.dump();
+  EXPECT_EQ(st["covisible"], rj["covisible_t_ns"].size()) << st.dump();
+  EXPECT_GT(st["window"].get<int>(), 1) << st.dump();
   EXPECT_EQ(st["loops"], rj["loops"]["accepted"]) << st.dump();
   EXPECT_EQ(st["trajectory"], rj["frames_tracked"]) << st.dump();
+  // The last frame and the points it was tracked against (the reference's, in its view).
+  EXPECT_TRUE(st["current"].get<bool>()) << st.dump();
+  EXPECT_GT(st["tracked"].get<int>(), 200) << st.dump();
   fs::remove_all(dir);
 }
 

@@ -271,3 +271,29 @@ TEST(Tracker, MoreStartsKeepTheFitThatExplainsTheMostPoints) {
   EXPECT_EQ(kept.T_cur_ref.translation(), from_wrong.T_cur_ref.translation());
   EXPECT_EQ(kept.rmse, from_wrong.rmse);
 }
+
+TEST(Tracker, PointsInViewAreTheReferencePointsInTheFramesCoordinates) {
+  const Reference& ref = reference();
+  const PinholeCamera cam = odo_test::camera();
+  Tracker tracker(cam, TrackerOptions{});
+  tracker.setReference(&ref.pyr, ref.points);
+  // At the reference itself: every reference point, at its pixel and depth (ray / idepth).
+  const std::vector<Eigen::Vector3f> same = tracker.pointsInView(SE3());
+  ASSERT_EQ(same.size(), tracker.referencePoints());
+  size_t matched = 0;
+  for (const Eigen::Vector3f& X : same) {
+    const Vec2 uv = cam.project(X.cast<double>());
+    for (const ReferencePoint& p : ref.points)
+      if (std::abs(uv.x() - p.u) < 1e-3 && std::abs(uv.y() - p.v) < 1e-3 && std::abs(1.0 / X.z() - p.idepth) < 1e-4 * p.idepth) {
+        ++matched;
+        break;
+      }
+  }
+  EXPECT_EQ(matched, same.size());
+  // Moved 30 degrees to the side: the points that left the image are gone, the others moved with the camera.
+  const SE3 T_cur_ref = odo_test::motion(0, 0, 0, 0, 30 * kDeg, 0).inverse();
+  const std::vector<Eigen::Vector3f> turned = tracker.pointsInView(T_cur_ref);
+  EXPECT_LT(turned.size(), same.size());
+  EXPECT_GT(turned.size(), 0u);
+  for (const Eigen::Vector3f& X : turned) EXPECT_TRUE(cam.inImage(cam.project(X.cast<double>()), 0));
+}

@@ -1,7 +1,7 @@
 #pragma once
 // A fabricated `dsmloop run` output folder for the viewer's tests: 12 keyframes and 36 frames on a
 // curve, 500 map points, loops.csv with two accepted loops and one rejected, run.json with the
-// camera and the window (the last 4 keyframes).
+// camera, the window (the last 4 keyframes) and two covisible keyframes (1 and 2).
 #include <unistd.h>
 
 #include <cmath>
@@ -65,6 +65,7 @@ struct FakeRun {
     j["camera"] = {{"refined", {{"fx", 500.0}, {"fy", 500.0}, {"cx", 320.0}, {"cy", 240.0}, {"width", 640}, {"height", 480}}}};
     j["window_t_ns"] = nlohmann::json::array();
     for (size_t k = keyframes - 4; k < keyframes; ++k) j["window_t_ns"].push_back(frameTime(3 * k));
+    j["covisible_t_ns"] = {frameTime(3 * 1), frameTime(3 * 2)};  // keyframes 1 and 2
     std::ofstream(dir / "run.json") << j.dump(2);
   }
   ~FakeRun() {

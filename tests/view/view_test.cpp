@@ -50,6 +50,7 @@ TEST(ViewScene, ReadsARunFolder) {
   // The window: the last 4 keyframes (run.json window_t_ns).
   ASSERT_EQ(s.window.size(), 4u);
   EXPECT_EQ(s.window.front(), static_cast<int>(run.keyframes) - 4);
+  EXPECT_EQ(s.covisible, std::vector<int>({1, 2}));
   EXPECT_EQ(s.camera.width, 640);
   EXPECT_DOUBLE_EQ(s.camera.fx, 500.0);
   EXPECT_EQ(s.points[3], dsmloop::testing::fakePointOf(3).cast<float>());
@@ -145,7 +146,20 @@ TEST(ViewScene, JsonHoldsEveryLayer) {
   EXPECT_NEAR(q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6], 1.0, 1e-6);
   EXPECT_EQ(j["loops"].size(), 2u);
   EXPECT_EQ(j["window"].size(), 4u);
+  EXPECT_EQ(j["covisible"], nlohmann::json::array({1, 2}));
   EXPECT_TRUE(j["current"].is_null());
+  EXPECT_EQ(j["tracked"]["count"], 0u);
+  // A live scene's tracked points: float32 triples as the map points.
+  ViewScene live = s;
+  live.current = SE3();
+  live.tracked = {Eigen::Vector3f(1, 2, 3), Eigen::Vector3f(-4, 5.5f, 6)};
+  const nlohmann::json lj = sceneToJson(live);
+  EXPECT_EQ(lj["tracked"]["count"], 2u);
+  const std::string tr = decodeBase64(lj["tracked"]["xyz"].get<std::string>());
+  ASSERT_EQ(tr.size(), 24u);
+  float t1[3];
+  std::memcpy(t1, tr.data() + 12, 12);
+  EXPECT_EQ(Eigen::Vector3f(t1[0], t1[1], t1[2]), Eigen::Vector3f(-4, 5.5f, 6));
 }
 
 TEST(ViewPage, InlinesThreeAndTheScene) {

@@ -68,6 +68,9 @@ class Tracker {
   void setReference(const ImagePyramid* ref, const std::vector<ReferencePoint>& points);
   bool hasReference() const { return ref_ != nullptr; }
   size_t referencePoints() const { return levels_.empty() ? 0 : levels_[0].size(); }
+  /// The reference points (level 0) that project into the image of a frame at T_cur_ref, in that
+  /// frame's camera coordinates (what the frame is tracked against: the viewer draws them).
+  std::vector<Eigen::Vector3f> pointsInView(const SE3& T_cur_ref) const;
 
   /// Aligns `cur` starting from T_cur_ref and (a, b). Always returns the best estimate;
   /// result.ok is false when the alignment is judged lost.

@@ -78,6 +78,9 @@ class FrameTracker {
   std::optional<SE3> adoptReference();
 
   bool initialised() const { return state_ == State::Tracking; }
+  /// The reference points the latest frame was tracked against that are in its view, in its
+  /// camera frame; empty when it was not tracked (or its reference has gone since).
+  std::vector<Eigen::Vector3f> latestTrackedPoints() const;
   /// The map segment the frames go into now.
   int segment() const { return segment_; }
   /// Before the first frame: the first segment this tracker starts (a loaded map holds the

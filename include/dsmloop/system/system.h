@@ -73,6 +73,13 @@ class System {
   /// Whether a keyframe is in the loaded map's frame (its segment is one of the map's); without a
   /// loaded map, true.
   bool inMapFrame(const Keyframe& kf) const;
+  /// The reference points the latest frame was tracked against that are in its view, in its
+  /// camera frame (the viewer's "tracked points"). Caller's thread, between frames.
+  std::vector<Eigen::Vector3f> trackedPoints() const { return tracker_->latestTrackedPoints(); }
+  /// The active window's keyframe ids and the newest keyframe's covisible ones (DSM's LMCW).
+  /// With the mapper idle (runWhenMapperIdle, or after finish()).
+  std::vector<int> windowKeyframes() const { return mapper_->windowIds(); }
+  std::vector<int> covisibleKeyframes() const { return mapper_->covisibleIds(); }
   /// The map's accepted loop edges (keyframe ids): a loaded map's, then this session's.
   std::vector<std::pair<int, int>> acceptedLoops() const;
   /// Waits for the mapping thread to finish its work; call before reading the results.

@@ -63,6 +63,10 @@ class WindowMapper {
   PinholeCamera camera() const;
   void setVocabulary(const Vocabulary* vocabulary) { vocabulary_ = vocabulary; }
   const KeyframeDatabase& database() const { return database_; }
+  /// The active window's keyframe ids (oldest first) and the covisible ones of the newest keyframe
+  /// (DSM's LMCW, as last computed). Mapper idle.
+  std::vector<int> windowIds() const;
+  const std::vector<int>& covisibleIds() const { return covisible_ids_; }
   /// Mapper idle only (a map being loaded).
   KeyframeDatabase& database() { return database_; }
   /// A map loaded from a file (mapper idle, before the first frame): its keyframes, ids 0 to
@@ -120,6 +124,7 @@ class WindowMapper {
   int segment_ = 0;
   std::vector<Keyframe*> window_;  ///< active window of the current segment, by id
   int reuse_recent_ = -1, reuse_horizon_ = -1;  ///< see setReuseGate
+  std::vector<int> covisible_ids_;  ///< covisible keyframes of the newest keyframe (mapKeyframe)
   int frozen_below_ = 0;  ///< keyframes with smaller ids are targets only (adoptLoadedMap)
   bool focal_held_ = false;  ///< a loaded map's camera: no focal self-calibration (adoptLoadedMap)
   std::vector<bool> left_window_;  ///< by keyframe id: found outside the window (final hook called)

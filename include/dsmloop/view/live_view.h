@@ -45,7 +45,9 @@ class LiveView final : public RunObserver {
     SE3 T_ref_cam;
   };
   /// With the map quiescent: copies what the page draws.
-  ViewScene snapshot(const System& system, const std::vector<FrameRef>& frames, int64_t frames_done, bool finished) const;
+  /// `tracked`: System::trackedPoints() of the latest frame (its camera frame), taken between frames.
+  ViewScene snapshot(const System& system, const std::vector<FrameRef>& frames, const std::vector<Eigen::Vector3f>& tracked,
+                     int64_t frames_done, bool finished) const;
   static std::vector<FrameRef> frameRefs(const System& system);
   void encoderLoop();
 

@@ -29,6 +29,8 @@ struct ViewScene {
   std::string ground_truth_note;    ///< where it came from, or why there is none
   std::vector<std::pair<int, int>> loops;  ///< accepted loop edges as indices into `keyframes`
   std::vector<int> window;          ///< indices into `keyframes` of the keyframes in the window
+  std::vector<int> covisible;       ///< ... of the newest keyframe's covisible ones (DSM's LMCW: old keyframes in its BA)
+  std::vector<Eigen::Vector3f> tracked;  ///< a live run's latest frame: the points it was tracked against that are in its view (world)
   std::optional<SE3> current;       ///< a live run's latest frame pose
   int64_t frame_index = -1;         ///< a live run's frames processed so far (-1: a finished run)
   bool finished = true;             ///< false while a live run goes on

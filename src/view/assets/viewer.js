@@ -15,7 +15,9 @@
     trajectory: 0xe8e05a,
     groundTruth: 0x3ccf6e,
     loop: 0xff3b6b,
+    covisible: 0xb36bff,
     current: 0xffffff,
+    tracked: 0x58f0ff,
   };
 
   const state = {
@@ -25,6 +27,8 @@
     points: 0,
     keyframes: 0,
     window: 0,
+    covisible: 0,
+    tracked: 0,
     loops: 0,
     trajectory: 0,
     ground_truth: 0,
@@ -91,7 +95,7 @@
   });
 
   const layers = {}; // name -> THREE.Object3D
-  const visible = { points: true, keyframes: true, window: true, trajectory: true, ground_truth: true, loops: true, current: true };
+  const visible = { points: true, keyframes: true, window: true, covisible: true, trajectory: true, ground_truth: true, loops: true, current: true, tracked: true };
   let fitted = false;
 
   function render() {
@@ -215,11 +219,12 @@
     const spacing = gaps.length ? gaps[Math.floor(gaps.length / 2)] : size / 60;
     const depth = Math.min(size / 60, Math.max(size / 400, 2 * spacing));
     const shape = frustumShape(s.camera, depth);
-    const inWindow = new Set(s.window || []);
-    const others = [], win = [];
-    for (let i = 0; i < nk; ++i) (inWindow.has(i) ? win : others).push(i);
+    const inWindow = new Set(s.window || []), inCovisible = new Set(s.covisible || []);
+    const others = [], win = [], cov = [];
+    for (let i = 0; i < nk; ++i) (inWindow.has(i) ? win : inCovisible.has(i) ? cov : others).push(i);
     setLayer('keyframes', frusta(pose, others, shape, COLOURS.keyframe));
     setLayer('window', frusta(pose, win, shape, COLOURS.window));
+    setLayer('covisible', frusta(pose, cov, shape, COLOURS.covisible));
 
     setLayer('trajectory', traj.length >= 6 ? lineOf(traj, COLOURS.trajectory) : null);
     const gt = floats(s.ground_truth.xyz);
@@ -244,10 +249,23 @@
     let current = null;
     if (s.current) current = frusta(floats(s.current), [0], frustumShape(s.camera, 2.5 * depth), COLOURS.current);
     setLayer('current', current);
+    // ... and the points it was tracked against that are in its view, drawn over the map.
+    const tracked = s.tracked ? floats(s.tracked.xyz) : new Float32Array(0);
+    let trackedPoints = null;
+    if (tracked.length >= 3) {
+      const tg = new THREE.BufferGeometry();
+      tg.setAttribute('position', new THREE.BufferAttribute(tracked, 3));
+      trackedPoints = new THREE.Points(tg, new THREE.PointsMaterial({ color: COLOURS.tracked, size: 3, sizeAttenuation: false }));
+      trackedPoints.material.depthTest = false;
+      trackedPoints.renderOrder = 5;
+    }
+    setLayer('tracked', trackedPoints);
 
     state.points = n;
     state.keyframes = nk;
     state.window = win.length;
+    state.covisible = cov.length;
+    state.tracked = tracked.length / 3;
     state.loops = loops.length;
     state.trajectory = traj.length / 3;
     state.ground_truth = gt.length / 3;
@@ -276,6 +294,8 @@
       row('points', 0xbbbbbb, 'map points', state.points) +
       row('keyframes', COLOURS.keyframe, 'keyframes', state.keyframes) +
       row('window', COLOURS.window, 'window', state.window) +
+      row('covisible', COLOURS.covisible, 'covisible', state.covisible) +
+      (s.current ? row('tracked', COLOURS.tracked, 'tracked points', state.tracked) : '') +
       row('trajectory', COLOURS.trajectory, 'trajectory, poses', state.trajectory) +
       row('ground_truth', COLOURS.groundTruth, 'ground truth, poses', state.ground_truth) +
       row('loops', COLOURS.loop, 'loop edges', state.loops) +
