@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Localisation in a saved map (docs/run.md "Localisation"): pairs of rendered sessions over the
-# same scene. Session A runs from the trajectory's start and saves its map; session B starts
-# START seconds further on (other timestamps) and runs with --load-map of A's map, then again
+# same scene. Session A runs from the trajectory's start (or from A_START) and saves its map;
+# session B starts at START seconds (other timestamps) and runs with --load-map of A's map, then again
 # with --localise-only. Per pair and mode: B's APE in A's frame (A's Sim(3) alignment for both,
 # bench/localisation_eval.py) as a share of B's path, B's APE with its own alignment, the share
 # of B's frames in the map's frame, when B was first placed (frames, sequence s), loops, fps.
@@ -9,7 +9,7 @@
 # A real sequence is split instead: "DATASET@FRAME" runs A on frames [0, FRAME) and B on the
 # rest (the same ground truth, DATASET/groundtruth_tum.txt).
 #
-# usage: bench/localisation_bench.sh OUT_DIR "SCENE:TRAJECTORY:SEED:START[:realistic]|DATASET@FRAME..." [EXTRA RUN ARGS...]
+# usage: bench/localisation_bench.sh OUT_DIR "SCENE:TRAJECTORY:SEED:[A_START/]START[:realistic]|DATASET@FRAME..." [EXTRA RUN ARGS...]
 #   e.g. bench/localisation_bench.sh out/loc "room:circle:3:5 ../shared/data/desk_checkerboard@368" --config det.yaml
 # Frames: A 240, B 200 (LOC_FRAMES_A, LOC_FRAMES_B). Runs already done (run.json present) are reused.
 set -euo pipefail
@@ -31,12 +31,15 @@ for spec in $pairs; do
     bds=""; bflags=()
   fi
   if [ -z "$bds" ]; then
-  name="$scene-$(basename "$traj" .txt)-$seed-$start${real:+-$real}"
+  name="$scene-$(basename "$traj" .txt)-$seed-${start//\//_}${real:+-$real}"
   d="$out/$name"; mkdir -p "$d"
   extra=(--scene "$scene" --trajectory "$traj" --seed "$seed" --pinhole --force)
   [ -n "${real:-}" ] && extra+=(--realistic)
-  [ -d "$d/a" ] || $bin synth "${extra[@]}" --frames "$fa" --out "$d/a" > "$d/synth_a.log" 2>&1
-  printf 'trajectory:\n  start_s: %s\nstart_time_ns: 1600000000000000000\n' "$start" > "$d/b.yaml"
+  astart=0; bstart=$start
+  if [[ "$start" == */* ]]; then astart=${start%/*}; bstart=${start#*/}; fi
+  printf 'trajectory:\n  start_s: %s\n' "$astart" > "$d/a.yaml"
+  printf 'trajectory:\n  start_s: %s\nstart_time_ns: 1600000000000000000\n' "$bstart" > "$d/b.yaml"
+  [ -d "$d/a" ] || $bin synth --config "$d/a.yaml" "${extra[@]}" --frames "$fa" --out "$d/a" > "$d/synth_a.log" 2>&1
   [ -d "$d/b" ] || $bin synth --config "$d/b.yaml" "${extra[@]}" --frames "$fb" --out "$d/b" > "$d/synth_b.log" 2>&1
   [ -f "$d/run_a/run.json" ] || $bin run "$d/a" --out "$d/run_a" --save-map "$d/a.map" --no-progress "$@" > "$d/run_a.log" 2>&1 || true
   gta="$d/a/groundtruth_tum.txt"; gtb="$d/b/groundtruth_tum.txt"; bds="$d/b"

@@ -117,9 +117,9 @@ ViewScene LiveView::snapshot(const System& system, const std::vector<FrameRef>& 
     const Eigen::Vector3f t = s.current->translation().cast<float>();
     for (const Eigen::Vector3f& p : tracked) s.tracked.push_back(R * p + t);
   }
-  if (const LoopCloser* loops = system.loopCloser())
-    for (const auto& [q, m] : loops->acceptedLoops())
-      if (q >= 0 && m >= 0 && static_cast<size_t>(q) < map.size() && static_cast<size_t>(m) < map.size()) s.loops.emplace_back(q, m);
+  // The map's loops: a loaded map's too (--load-map).
+  for (const auto& [q, m] : system.acceptedLoops())
+    if (q >= 0 && m >= 0 && static_cast<size_t>(q) < map.size() && static_cast<size_t>(m) < map.size()) s.loops.emplace_back(q, m);
   return s;
 }
 
