@@ -3,7 +3,7 @@
 // trajectory and at other timestamps, is placed in that map by a loop to it and ends in the first
 // map's frame: its APE against the ground truth, with the first run's alignment for both, within
 // 1 % of its path. With localise_only the loaded keyframes come out bit for bit as they were
-// loaded. A session in another room is never placed (no false localisation), and a map that does
+// loaded; the deterministic mode stays reproducible with a loaded map. A session in another room is never placed (no false localisation), and a map that does
 // not fit is one InputError.
 #include <gtest/gtest.h>
 #include <unistd.h>
@@ -154,6 +154,18 @@ TEST_F(Localisation, LocaliseOnlyLeavesTheMapAsItWas) {
   EXPECT_LT(ape, 0.01 * path);
   EXPECT_EQ(compare.pose_changes, 0);
   EXPECT_EQ(compare.point_changes, 0);
+}
+
+TEST_F(Localisation, DeterministicWithALoadedMap) {
+  RunConfig cfg = config();
+  cfg.load_map = root_ + "/a.map";
+  cfg.dataset.max_frames = 80;
+  runDataset(root_ + "/b", cfg, root_ + "/det1", false);
+  runDataset(root_ + "/b", cfg, root_ + "/det2", false);
+  const Trajectory t1 = readTrajectory(root_ + "/det1/trajectory.txt"), t2 = readTrajectory(root_ + "/det2/trajectory.txt");
+  ASSERT_EQ(t1.size(), t2.size());
+  ASSERT_GT(t1.size(), 0u);
+  for (size_t i = 0; i < t1.size(); ++i) EXPECT_EQ(t1.T_world_cam[i].matrix(), t2.T_world_cam[i].matrix()) << i;
 }
 
 TEST_F(Localisation, AnotherRoomIsNeverTakenForTheMap) {
