@@ -8,6 +8,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "dsmloop/mapping/corner_depths.h"
 #include "dsmloop/util/timer.h"
 
 namespace dsmloop {
@@ -55,6 +56,7 @@ constexpr int kFeatureVectorDepth = 1;
 
 void LoopClosingOptions::check() const {
   requireOption(max_drift_share >= 0, "loop.max_drift_share", "must be >= 0 (0: off)");
+  requireOption(corner_depth_radius_px >= 0 && corner_depth_radius_px <= 50, "loop.corner_depth_radius_px", "must be in [0, 50] (0: own points only)");
   requireOption(reuse_recent >= -1, "loop.reuse_recent", "must be >= -1 (-1: no gate)");
   requireOption(candidates >= 1, "loop.candidates", "must be >= 1");
   requireOption(min_score_ratio >= 0, "loop.min_score_ratio", "must be >= 0");
@@ -147,21 +149,22 @@ LoopCloser::~LoopCloser() {
   if (thread_.joinable()) thread_.join();
 }
 
-void LoopCloser::addKeyframe(const Keyframe& kf, const PinholeCamera& camera) {
-  std::unique_ptr<Snapshot> s = snapshot(kf, camera);
+void LoopCloser::addKeyframe(const Keyframe& kf, const PinholeCamera& camera, const std::vector<double>* corner_idepth) {
+  std::unique_ptr<Snapshot> s = snapshot(kf, camera, corner_idepth);
   std::unique_lock<std::mutex> lock(mutex_);
   queue_.push_back(std::move(s));
   wakeOrDrain(lock);
 }
 
-void LoopCloser::addMapKeyframe(const Keyframe& kf, const PinholeCamera& camera) {
-  const std::unique_ptr<Snapshot> s = snapshot(kf, camera);
+void LoopCloser::addMapKeyframe(const Keyframe& kf, const PinholeCamera& camera, const std::vector<double>* corner_idepth) {
+  const std::unique_ptr<Snapshot> s = snapshot(kf, camera, corner_idepth);
   std::lock_guard<std::mutex> lock(mutex_);
   addVertex(*s, false);
   vertices_.at(s->id)->fixed = true;
 }
 
-std::unique_ptr<LoopCloser::Snapshot> LoopCloser::snapshot(const Keyframe& kf, const PinholeCamera& camera) const {
+std::unique_ptr<LoopCloser::Snapshot> LoopCloser::snapshot(const Keyframe& kf, const PinholeCamera& camera,
+                                                           const std::vector<double>* given_idepth) const {
   auto s = std::make_unique<Snapshot>();
   s->id = kf.id;
   s->segment = kf.segment;
@@ -169,10 +172,8 @@ std::unique_ptr<LoopCloser::Snapshot> LoopCloser::snapshot(const Keyframe& kf, c
   s->retired_ns = steadyNs();
   s->T_world_cam = kf.T_world_cam;
   s->view.camera = camera;
-  std::vector<double> corner_idepth(kf.corners.size(), 0.0);
-  for (const MapPoint& p : kf.points)
-    if (p.is_corner && !p.outlier && p.idepth > 0 && p.corner_index >= 0 && static_cast<size_t>(p.corner_index) < kf.corners.size())
-      corner_idepth[static_cast<size_t>(p.corner_index)] = p.idepth;
+  const std::vector<double> corner_idepth =
+      given_idepth && given_idepth->size() == kf.corners.size() ? *given_idepth : cornerDepths(kf, {}, camera, 0.0);
   for (size_t i = 0; i < kf.corners.size(); ++i) {
     const KeyframeCorner& c = kf.corners[i];
     s->view.px.emplace_back(c.u, c.v);

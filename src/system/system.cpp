@@ -7,6 +7,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "dsmloop/mapping/corner_depths.h"
 #include "dsmloop/util/error.h"
 
 namespace dsmloop {
@@ -17,7 +18,10 @@ System::System(const PinholeCamera& camera, const SystemOptions& options) : opti
   mapper_ = std::make_unique<WindowMapper>(camera, options_, handoff_, stats_, timings_);
   tracker_ = std::make_unique<FrameTracker>(camera, options_, handoff_, *mapper_, stats_, timings_);
   mapper_->setKeyframeFinalHook([this](Keyframe& kf) {
-    if (loop_) loop_->addKeyframe(kf, mapper_->camera());
+    if (loop_) {
+      const std::vector<double> depths = cornerDepths(kf, mapper_->localMapOf(kf), mapper_->camera(), options_.loop.corner_depth_radius_px);
+      loop_->addKeyframe(kf, mapper_->camera(), &depths);
+    }
     if (user_final_hook_) user_final_hook_(kf);
   });
   if (options_.mapping_thread) mapping_thread_ = std::thread([this] { mappingLoop(); });
@@ -162,7 +166,11 @@ void System::loadMap(MapFile file, bool localise_only, const std::string& source
   map_segments_.erase(std::unique(map_segments_.begin(), map_segments_.end()), map_segments_.end());
   mapper_->adoptLoadedMap(n, localise_only);
   tracker_->startSegmentsAt(next_segment);
-  for (int i = 0; i < n; ++i) loop_->addMapKeyframe(map.keyframe(static_cast<size_t>(i)), cam);
+  for (int i = 0; i < n; ++i) {
+    const Keyframe& k = map.keyframe(static_cast<size_t>(i));
+    const std::vector<double> depths = cornerDepths(k, mapper_->localMapOf(k), cam, options_.loop.corner_depth_radius_px);
+    loop_->addMapKeyframe(k, cam, &depths);
+  }
   loaded_loops_ = file.loops;
   localisation_ = {};
   localisation_.map_keyframes = n;

@@ -337,6 +337,18 @@ std::unique_ptr<Tracker> WindowMapper::makeTracker(Keyframe& ref, const std::vec
   return tracker;
 }
 
+std::vector<const Keyframe*> WindowMapper::localMapOf(const Keyframe& kf) const {
+  std::vector<const Keyframe*> hosts;
+  const int lo = std::max(0, kf.id - 3), hi = std::min(static_cast<int>(map_.size()) - 1, kf.id + 3);
+  for (int i = lo; i <= hi; ++i) {
+    const Keyframe& k = map_.keyframe(static_cast<size_t>(i));
+    if (k.segment == kf.segment) hosts.push_back(&k);
+  }
+  for (const Keyframe* k : window_)
+    if (k->segment == kf.segment && std::find(hosts.begin(), hosts.end(), k) == hosts.end()) hosts.push_back(k);
+  return hosts;
+}
+
 std::vector<int> WindowMapper::windowIds() const {
   std::vector<int> ids;
   for (const Keyframe* k : window_) ids.push_back(k->id);

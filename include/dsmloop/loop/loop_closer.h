@@ -83,6 +83,10 @@ struct LoopClosingOptions {
   /// with GNC rejecting it). Only within one map segment. 0: off.
   double max_drift_share = 0.2;
   bool final_optimisation = true; ///< a last pose-graph optimisation over all loops at the end of the run
+  /// Corners without a map point of their own take the inverse depth of the nearest point of the
+  /// local map (the window and the keyframes next to it, projected into the keyframe) within
+  /// this radius (px; mapping/corner_depths.h). 0: the corners' own points only.
+  double corner_depth_radius_px = 3.0;
   Sim3VerifyOptions verify;
   /// Direct re-measurement of every verified loop (direct_loop_refine.h): the corners' Sim(3) is
   /// good to 1-5 % of the loop's length, the photometric alignment to a few tenths of a percent.
@@ -97,7 +101,7 @@ struct LoopClosingOptions {
     v("odometry_translation_sigma", odometry_translation_sigma); v("odometry_rotation_sigma_deg", odometry_rotation_sigma_deg);
     v("odometry_scale_sigma", odometry_scale_sigma); v("loop_translation_sigma", loop_translation_sigma);
     v("loop_rotation_sigma_deg", loop_rotation_sigma_deg); v("loop_scale_sigma", loop_scale_sigma);
-    v("reuse_recent", reuse_recent); v("max_drift_share", max_drift_share); v("final_optimisation", final_optimisation); v("verify", verify); v("direct", direct); v("graph", graph);
+    v("reuse_recent", reuse_recent); v("max_drift_share", max_drift_share); v("final_optimisation", final_optimisation); v("corner_depth_radius_px", corner_depth_radius_px); v("verify", verify); v("direct", direct); v("graph", graph);
   }
   void check() const;
 };
@@ -160,11 +164,13 @@ class LoopCloser {
 
   /// Mapping thread: `kf` has left the active window (its points are final). Copies what the
   /// closer needs; never blocks on verification.
-  void addKeyframe(const Keyframe& kf, const PinholeCamera& camera);
+  /// `corner_idepth` (by corner index, 0: none): the corners' depths as the System found them
+  /// (mapping/corner_depths.h); null: the corners' own map points only.
+  void addKeyframe(const Keyframe& kf, const PinholeCamera& camera, const std::vector<double>* corner_idepth = nullptr);
   /// A keyframe of a map loaded from a file (`--load-map`; before the first addKeyframe): a
   /// vertex held fixed in every optimisation (the loaded map keeps its frame and scale; its own
   /// pose-graph edges are not in the file), a candidate for the queries, never a query itself.
-  void addMapKeyframe(const Keyframe& kf, const PinholeCamera& camera);
+  void addMapKeyframe(const Keyframe& kf, const PinholeCamera& camera, const std::vector<double>* corner_idepth = nullptr);
   /// The correction waiting to be applied (a copy), if any. Any thread.
   std::optional<MapCorrection> pendingCorrection() const;
   /// Call once the System has applied the pending correction to the map (mapper idle).
@@ -197,7 +203,7 @@ class LoopCloser {
   /// Processes one snapshot (lock held by caller released inside for the heavy parts).
   void process(std::unique_ptr<Snapshot> s, std::unique_lock<std::mutex>& lock);
   /// The closer's copy of a keyframe.
-  std::unique_ptr<Snapshot> snapshot(const Keyframe& kf, const PinholeCamera& camera) const;
+  std::unique_ptr<Snapshot> snapshot(const Keyframe& kf, const PinholeCamera& camera, const std::vector<double>* corner_idepth) const;
   /// `link`: with odometry and covisibility edges to the older vertices of its segment.
   void addVertex(const Snapshot& s, bool link = true);
   std::vector<std::pair<int, double>> queryCandidates(const Snapshot& s) const;

@@ -63,6 +63,10 @@ class WindowMapper {
   PinholeCamera camera() const;
   void setVocabulary(const Vocabulary* vocabulary) { vocabulary_ = vocabulary; }
   const KeyframeDatabase& database() const { return database_; }
+  /// The local map of a keyframe for its corners' depths (mapping/corner_depths.h): itself, the
+  /// keyframes of its segment at most 3 ids away, and the active window when it is of its
+  /// segment. Mapper idle (or the mapping thread).
+  std::vector<const Keyframe*> localMapOf(const Keyframe& kf) const;
   /// The active window's keyframe ids (oldest first) and the covisible ones of the newest keyframe
   /// (DSM's LMCW, as last computed). Mapper idle.
   std::vector<int> windowIds() const;
