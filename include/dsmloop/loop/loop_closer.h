@@ -85,8 +85,11 @@ struct LoopClosingOptions {
   bool final_optimisation = true; ///< a last pose-graph optimisation over all loops at the end of the run
   /// Corners without a map point of their own take the inverse depth of the nearest point of the
   /// local map (the window and the keyframes next to it, projected into the keyframe) within
-  /// this radius (px; mapping/corner_depths.h). 0: the corners' own points only.
-  double corner_depth_radius_px = 3.0;
+  /// this radius (px; mapping/corner_depths.h). 0 (the default): the corners' own points only.
+  /// Measured at 3 (docs/BENCHMARKS.md, "Loop closure: corner depths"): the desk's loops are
+  /// found (recall 0 -> 1.0 both ways, 0 false), but the EuRoC-driven room renders get worse on
+  /// 8 of 11 (more loops, less exact ones), so it is not the default.
+  double corner_depth_radius_px = 0.0;
   Sim3VerifyOptions verify;
   /// Direct re-measurement of every verified loop (direct_loop_refine.h): the corners' Sim(3) is
   /// good to 1-5 % of the loop's length, the photometric alignment to a few tenths of a percent.
