@@ -26,7 +26,7 @@ JOBS=${DSMLOOP_JOBS:-2}
 # interrupted by SIGINT/SIGTERM, failing writes: RunFaults), the viewer's server and `dsmloop run
 # --view` (its encoder thread, snapshots in the mapping thread, the server's threads). TBB's parallel loops run in the
 # calling thread here (see below).
-TSAN_TESTS='^(FrameStream\.|KeyframeDatabase\.ConcurrentWriterAndReader|KeyframeHandoff\.|SystemHooks\.|Pipeline\.SlowMapper|LoopPipeline\.Threaded|RunFaults\.|ViewServer\.|ViewCli\.(ServesUntilCtrlC|LiveRunInABrowser))'
+TSAN_TESTS='^(FrameStream\.|KeyframeDatabase\.ConcurrentWriterAndReader|KeyframeHandoff\.|SystemHooks\.|Pipeline\.SlowMapper|LoopPipeline\.Threaded|RunFaults\.|ViewServer\.|ViewCli\.(ServesUntilCtrlC|LiveRunInABrowser)|MapCli\.)'
 
 case "$MODE" in
   asan)
