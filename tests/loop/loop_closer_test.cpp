@@ -45,7 +45,7 @@ Vec3 worldPoint(const Keyframe& kf, const MapPoint& p, const PinholeCamera& cam)
   return kf.T_world_cam * (cam.unproject(Vec2(p.u, p.v)) / p.idepth);
 }
 
-TEST(MapCorrection, KeyframeFollowsItsVertexOrTheNewestOlderOneOfItsSegment) {
+TEST(MapCorrection, KeyframeFollowsItsVertexOrTheNearestOneOfItsSegment) {
   MapCorrection corr;
   const Sim3 A(so3Exp(Vec3(0, 0.1, 0)), Vec3(1, 0, 0), 1.2), B(Quat::Identity(), Vec3(0, 2, 0), 0.9);
   corr.vertices = {{3, 0, A}, {7, 1, B}};
@@ -53,7 +53,11 @@ TEST(MapCorrection, KeyframeFollowsItsVertexOrTheNewestOlderOneOfItsSegment) {
   EXPECT_TRUE(corr.forKeyframe(5, 0).matrix().isApprox(A.matrix()));   // newer, same segment: follows vertex 3
   EXPECT_TRUE(corr.forKeyframe(9, 1).matrix().isApprox(B.matrix()));
   EXPECT_TRUE(corr.forKeyframe(9, 0).matrix().isApprox(A.matrix()));   // skips the other segment's vertex 7
-  EXPECT_TRUE(corr.forKeyframe(1, 0).matrix().isApprox(Sim3().matrix()));  // older than every vertex: untouched
+  // Older than every vertex of its segment (its segment's first keyframes were still in the window
+  // when the loop closed): the segment's oldest vertex, not left behind.
+  EXPECT_TRUE(corr.forKeyframe(1, 0).matrix().isApprox(A.matrix()));
+  EXPECT_TRUE(corr.forKeyframe(5, 1).matrix().isApprox(B.matrix()));
+  EXPECT_TRUE(corr.forKeyframe(4, 2).matrix().isApprox(Sim3().matrix()));  // a segment without a vertex: untouched
   corr.segment_merges = {{0, 1}};
   EXPECT_EQ(corr.mergedSegment(0), 1);
   EXPECT_EQ(corr.mergedSegment(2), 2);
