@@ -45,7 +45,7 @@ class Observers final : public dsmloop::RunObserver {
 };
 
 struct RunArgs {
-  std::string dataset, out = "out", config, format, calib, corners, vocab, loop;
+  std::string dataset, out = "out", config, format, calib, corners, vocab, loop, robust;
   int camera = 0, start = 0, end = -1, max_frames = -1, seed = -1, threads = -1;
   bool reverse = false, realtime = false, print_config = false, no_progress = false;
   bool view = false, view_wait = false;
@@ -73,6 +73,8 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
       ->check(CLI::Range(0, 256));
   cmd->add_option("--loop", args->loop, "Loop closure: on|off (default on; needs the vocabulary)")->check(CLI::IsMember({"on", "off"}));
   cmd->add_option("--corners", args->corners, "FAST corners in the point selection: on|off")->check(CLI::IsMember({"on", "off"}));
+  cmd->add_option("--robust", args->robust, "Robust model of the photometric residuals in tracking and BA: huber|tdist (sets tracker.robust and ba.robust)")
+      ->check(CLI::IsMember({"huber", "tdist"}));
   cmd->add_option("--vocab", args->vocab, "Bag-of-words vocabulary (default: the shipped data/vocab/default.dsmvoc; 'none': off)");
   cmd->add_flag("--realtime", args->realtime, "Feed frames at the sequence's rate, dropping frames that arrive while busy");
   cmd->add_flag("--print-config", args->print_config, "Print the configuration and exit");
@@ -99,6 +101,7 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
     if (args->threads >= 0) cfg.threads = args->threads;
     if (!args->corners.empty()) cfg.system.corners = args->corners == "on";
     if (!args->loop.empty()) cfg.system.loop.enabled = args->loop == "on";
+    if (!args->robust.empty()) cfg.system.tracker.robust = cfg.system.ba.robust = args->robust;
     if (!args->vocab.empty()) cfg.system.vocabulary = args->vocab;
     cfg.realtime = cfg.realtime || args->realtime;
     if (!args->load_map.empty()) cfg.load_map = args->load_map;

@@ -61,9 +61,9 @@ void Tracker::setReference(const ImagePyramid* ref, const std::vector<ReferenceP
   }
 }
 
-double Tracker::evaluate(const ImagePyramid& cur, int level, const SE3& T, double a, double b, double huber,
+double Tracker::evaluate(const ImagePyramid& cur, int level, const SE3& T, double a, double b, const Robust& rob,
                          double cutoff, Eigen::Matrix<double, 8, 8>* H, Eigen::Matrix<double, 8, 1>* g,
-                         int* n_in, int* n_total, double* sum_sq_in) const {
+                         int* n_in, int* n_total, double* sum_sq_in, std::vector<float>* residuals) const {
   const PinholeCamera& c = cams_[static_cast<size_t>(level)];
   const PyramidLevel& L = cur.level(level);
   const Eigen::Matrix3f R = T.rotation().cast<float>();
@@ -80,6 +80,12 @@ double Tracker::evaluate(const ImagePyramid& cur, int level, const SE3& T, doubl
   double energy = 0;
   int inl = 0, tot = 0, cnt = 0;
   double ssq = 0;
+  const float huber = static_cast<float>(rob.huber);
+  // The energy of a residual that is not fitted (outside the image, beyond the cutoff, or beyond
+  // the t's threshold): the robust energy at the cut, so the energy is continuous in the residual.
+  const double cut = rob.tdist ? std::min(rob.threshold, cutoff) : cutoff;
+  const double out_energy = rob.tdist ? rob.t.energy(cut) : cutoff * cutoff;
+  if (residuals) residuals->clear();
   for (const LevelPoint& p : levels_[static_cast<size_t>(level)]) {
     const Eigen::Vector3f pt = R * p.ray + t * p.idepth;  // = idepth * p_cur
     if (pt.z() <= 1e-6f) continue;
@@ -87,20 +93,31 @@ double Tracker::evaluate(const ImagePyramid& cur, int level, const SE3& T, doubl
     const float u = fx * pt.x() * iz + cx, v = fy * pt.y() * iz + cy;
     ++tot;
     if (!insideLookup(u, v, L.width, L.height)) {
-      energy += cutoff * cutoff;
+      energy += out_energy;
       continue;
     }
     const Eigen::Vector3f dI = interpolateDI(L.data(), u, v, L.width);
     const float r = dI[0] - (ea * p.ref_i + fb);
+    if (residuals) residuals->push_back(r);
     const float ar = std::abs(r);
     if (ar > cutoff) {
-      energy += cutoff * cutoff;
+      energy += out_energy;
       continue;
     }
     ++inl;
     ssq += r * r;
-    const float w = ar < huber ? 1.0f : static_cast<float>(huber) / ar;
-    energy += ar < huber ? r * r : huber * (2 * ar - huber);
+    float w;
+    if (rob.tdist) {
+      if (ar > rob.threshold) {
+        energy += out_energy;
+        continue;
+      }
+      w = static_cast<float>(rob.t.weight(r));
+      energy += rob.t.energy(r);
+    } else {
+      w = ar < huber ? 1.0f : huber / ar;
+      energy += ar < huber ? r * r : huber * (2 * ar - huber);
+    }
     if (!H) continue;
     // p_cur = pt / idepth; z_cur = pt.z / idepth. Left perturbation: d p_cur = [I, -[p_cur]x] delta.
     const float X = pt.x() * iz, Y = pt.y() * iz;  // normalised coordinates
@@ -155,7 +172,9 @@ double Tracker::coarseCost(const ImagePyramid& cur, const SE3& T_cur_ref, double
   const int level = static_cast<int>(levels_.size()) - 1;
   int n_in = 0, n_tot = 0;
   double ssq = 0;
-  evaluate(cur, level, T_cur_ref, a, b, options_.huber_px, options_.cutoff, nullptr, nullptr, &n_in, &n_tot, &ssq);
+  Robust huber;
+  huber.huber = options_.huber_px;
+  evaluate(cur, level, T_cur_ref, a, b, huber, options_.cutoff, nullptr, nullptr, &n_in, &n_tot, &ssq);
   if (n_tot == 0) return 1e9;
   // Penalise lost points with the cutoff so that hypotheses that see less are not preferred.
   return std::sqrt((ssq + (n_tot - n_in) * options_.cutoff * options_.cutoff) / n_tot);
@@ -170,15 +189,42 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
   if (!ref_ || levels_.empty() || levels_[0].size() < 20) return res;
   SE3 T = T_cur_ref_init;
   double a = a_init, b = b_init;
+  Robust rob;
+  rob.huber = options_.huber_px;
+  rob.tdist = options_.robust == "tdist";
+  std::vector<float> fit_residuals;
   for (int level = static_cast<int>(levels_.size()) - 1; level >= 0; --level) {
     // Coarse levels tolerate larger residuals (blur, bigger motion in pixels of the finer levels).
     const double cutoff = options_.cutoff * (level > 0 ? 1.5 : 1.0);
+    if (rob.tdist) {
+      // DSM: the t is fitted to the level's residuals at its start and held during the level
+      // (it defines the objective). All residuals in the image enter the fit; the outlier part
+      // of the mixture (uniform over the grey-level range) takes the gross ones.
+      evaluate(cur, level, T, a, b, rob, cutoff, nullptr, nullptr, nullptr, nullptr, nullptr, &fit_residuals);
+      if (fit_residuals.size() > 3000) {  // an even subsample is as good a fit and costs less
+        const size_t step = (fit_residuals.size() + 2999) / 3000;
+        size_t k = 0;
+        for (size_t i = 0; i < fit_residuals.size(); i += step) fit_residuals[k++] = fit_residuals[i];
+        fit_residuals.resize(k);
+      }
+      StudentTFitOptions fo;
+      fo.outlier_range = 255.0;
+      fo.max_iterations = 30;
+      fo.tolerance = 1e-3;
+      const StudentTFit f = fitStudentT(fit_residuals, fo, rob.t);
+      if (f.ok) rob.t = f.dist;
+      rob.threshold = rob.t.quantile(options_.inlier_percentile);
+      if (level == 0) {
+        res.tdist_nu = rob.t.nu;
+        res.tdist_sigma = rob.t.sigma;
+      }
+    }
     double lambda = 1e-3;
     Eigen::Matrix<double, 8, 8> H;
     Eigen::Matrix<double, 8, 1> g;
     int n_in = 0, n_tot = 0;
     double ssq = 0;
-    double E = evaluate(cur, level, T, a, b, options_.huber_px, cutoff, &H, &g, &n_in, &n_tot, &ssq);
+    double E = evaluate(cur, level, T, a, b, rob, cutoff, &H, &g, &n_in, &n_tot, &ssq);
     for (int it = 0; it < options_.max_iterations; ++it) {
       Eigen::Matrix<double, 8, 8> Hl = H;
       for (int k = 0; k < 8; ++k) Hl(k, k) *= (1.0 + lambda);
@@ -199,7 +245,7 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
       Eigen::Matrix<double, 8, 1> g_new;
       int ni = 0, nt = 0;
       double sq = 0;
-      const double E_new = evaluate(cur, level, T_new, a_new, b_new, options_.huber_px, cutoff, &H_new, &g_new, &ni, &nt, &sq);
+      const double E_new = evaluate(cur, level, T_new, a_new, b_new, rob, cutoff, &H_new, &g_new, &ni, &nt, &sq);
       if (E_new < E) {
         T = T_new; a = a_new; b = b_new;
         H = H_new; g = g_new; E = E_new;

@@ -40,6 +40,7 @@ double pairAlpha(const FrameState& fh, const FrameState& ft, const Keyframe& hos
 struct ObsLin {
   double energy = 0, sum_sq = 0;
   int n = 0;
+  int bad = 0;  // tdist: pixels beyond the target's threshold
   Mat84 Mt;
   Vec4d md;  // depth: J_d,k = md^T z_k
   Vec4d mc;  // focal log-scale: J_c,k = mc^T z_k (the pattern moves with the centre)
@@ -52,11 +53,20 @@ struct PairPose {
   Vec3 t;
 };
 
+// A target keyframe's t-distribution (robust tdist) and its outlier threshold on the
+// gradient-weighted residual.
+struct TargetT {
+  StudentT t;
+  double threshold = 0;
+  double out_energy = 0;  // energy of a pixel at the threshold
+};
+
 // One observation at a pyramid level: `cam` is the level-0 camera (the point's ray), `camL` and
 // `L` the target's level, `host_i` the host's pattern intensities at that level.
 bool evalObs(const MapPoint& p, const float* host_i, const Keyframe& host, const Keyframe& target, const FrameState& fh,
              const FrameState& ft, const PairPose& pp, const PinholeCamera& cam, const PinholeCamera& camL,
-             const PyramidLevel& L, const BundleAdjustmentOptions& o, bool lin, ObsLin* out) {
+             const PyramidLevel& L, const BundleAdjustmentOptions& o, bool lin, ObsLin* out,
+             const TargetT* tt = nullptr, float* weighted_residuals = nullptr) {
   const Mat3& R = pp.R;
   const Vec3& t = pp.t;
   const Vec3 ray = cam.unproject(Vec2(p.u, p.v));
@@ -72,6 +82,7 @@ bool evalObs(const MapPoint& p, const float* host_i, const Keyframe& host, const
   out->energy = 0;
   out->sum_sq = 0;
   out->n = 0;
+  out->bad = 0;
   if (lin) {
     out->Z.setZero();
     out->zr.setZero();
@@ -81,13 +92,26 @@ bool evalObs(const MapPoint& p, const float* host_i, const Keyframe& host, const
     const double Ih = host_i[k];
     const double r = d[0] - ft.b - alpha * (Ih - fh.b);
     const double wg = gradientWeight(c2, d);
-    const double ar = std::abs(r);
-    const double wh = ar < o.huber_px ? 1.0 : o.huber_px / ar;
-    out->energy += wg * (ar < o.huber_px ? r * r : o.huber_px * (2 * ar - o.huber_px));
+    double w;
+    if (tt || weighted_residuals) {
+      // The t models the gradient-weighted residual e = sqrt(wg) r (DSM); its energy E(e) has
+      // d E / d r = 2 wg w_t(e) r, so the IRLS weight on r is wg w_t(e).
+      const double e = std::sqrt(wg) * r;
+      if (weighted_residuals) weighted_residuals[k] = static_cast<float>(e);
+      if (tt) {
+        out->energy += tt->t.energy(e);
+        if (std::abs(e) > tt->threshold) ++out->bad;
+      }
+      w = tt ? wg * tt->t.weight(e) : wg;
+    } else {
+      const double ar = std::abs(r);
+      const double wh = ar < o.huber_px ? 1.0 : o.huber_px / ar;
+      out->energy += wg * (ar < o.huber_px ? r * r : o.huber_px * (2 * ar - o.huber_px));
+      w = wg * wh;
+    }
     out->sum_sq += r * r;
     ++out->n;
     if (!lin) continue;
-    const double w = wg * wh;
     const Vec4d z(d[1], d[2], -alpha * (Ih - fh.b), 1.0);
     out->Z.noalias() += (w * z) * z.transpose();
     out->zr.noalias() += (w * r) * z;
@@ -270,6 +294,79 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
       }
     }
   };
+  // Robust tdist: a t per target keyframe, fitted at the start of each level to the
+  // gradient-weighted residuals of the observations into it (held during the level: it defines
+  // the objective); a target with few residuals takes the fit of all of them.
+  const bool tdist = o.robust == "tdist";
+  std::vector<TargetT> tts(static_cast<size_t>(nf));
+  auto targetT = [&](int t) -> const TargetT* { return tdist ? &tts[static_cast<size_t>(t)] : nullptr; };
+  auto obsOk = [&](const ObsLin& ol) {
+    return tdist ? ol.bad <= o.max_bad_share * ol.n : ol.energy <= o.outlier_rms * o.outlier_rms * ol.n;
+  };
+  auto leftImageEnergy = [&](int t) {
+    return tdist ? tts[static_cast<size_t>(t)].out_energy * kPatternSize : o.outlier_rms * o.outlier_rms * kPatternSize;
+  };
+  auto fitTargets = [&]() {
+    const PinholeCamera cam = cam_given.withFocalScale(std::exp(fc));
+    const PinholeCamera camL = cam.scaled(level);
+    std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
+    for (int h = 0; h < nf; ++h)
+      for (int t = 0; t < nf; ++t) {
+        const SE3 T_th = st[static_cast<size_t>(t)].T_cw * st[static_cast<size_t>(h)].T_cw.inverse();
+        pair[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
+      }
+    std::vector<std::vector<std::vector<float>>> res(nchunks, std::vector<std::vector<float>>(static_cast<size_t>(nf)));
+    tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
+      ObsLin ol;
+      float e[kPatternSize];
+      for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
+        const int h = pts[i].host;
+        MapPoint p = *pts[i].p;
+        p.idepth = idepth[i];
+        for (int t = 0; t < nf; ++t) {
+          if (t == h) continue;
+          if (evalObs(p, hostIntensities(i), W(h), W(t), st[static_cast<size_t>(h)], st[static_cast<size_t>(t)],
+                      pair[static_cast<size_t>(t * nf + h)], cam, camL, W(t).pyramid.level(level), o, false, &ol, nullptr, e))
+            res[c][static_cast<size_t>(t)].insert(res[c][static_cast<size_t>(t)].end(), e, e + kPatternSize);
+        }
+      }
+    });
+    StudentTFitOptions fo;
+    fo.outlier_range = 255.0;
+    fo.max_iterations = 50;
+    fo.tolerance = 1e-3;
+    auto subsample = [](std::vector<float>& v, size_t max_n) {
+      if (v.size() <= max_n) return;
+      const size_t step = (v.size() + max_n - 1) / max_n;
+      size_t k = 0;
+      for (size_t i = 0; i < v.size(); i += step) v[k++] = v[i];
+      v.resize(k);
+    };
+    std::vector<std::vector<float>> per(static_cast<size_t>(nf));
+    std::vector<float> all;
+    for (int t = 0; t < nf; ++t) {
+      for (size_t c = 0; c < nchunks; ++c) per[static_cast<size_t>(t)].insert(per[static_cast<size_t>(t)].end(), res[c][static_cast<size_t>(t)].begin(), res[c][static_cast<size_t>(t)].end());
+      std::vector<float> sub = per[static_cast<size_t>(t)];
+      subsample(sub, 2000);
+      all.insert(all.end(), sub.begin(), sub.end());
+    }
+    subsample(all, 8000);
+    const StudentTFit pooled = fitStudentT(all, fo);
+    const StudentT pooled_t = pooled.ok ? pooled.dist : StudentT{};
+    for (int t = 0; t < nf; ++t) {
+      std::vector<float>& v = per[static_cast<size_t>(t)];
+      subsample(v, 5000);
+      const StudentTFit f = v.size() >= 400 ? fitStudentT(v, fo, pooled_t) : StudentTFit{};
+      TargetT& tt = tts[static_cast<size_t>(t)];
+      tt.t = f.ok ? f.dist : pooled_t;
+      tt.threshold = tt.t.quantile(o.inlier_percentile);
+      tt.out_energy = tt.t.energy(tt.threshold);
+    }
+    if (level == 0) {
+      rep.tdist.resize(static_cast<size_t>(nf));
+      for (int t = 0; t < nf; ++t) rep.tdist[static_cast<size_t>(t)] = tts[static_cast<size_t>(t)].t;
+    }
+  };
   // One pass over all observations at a state gives everything an LM step needs: the energy,
   // the frame system, the depth terms per point, and each point's agreement counts
   // for the outlier decision. The memory traffic of sampling the target images dominates the
@@ -332,19 +429,19 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
           if (!set_mask && !act) {
             // Not part of the problem, but counted for the outlier decision.
             if (evalObs(p, hostIntensities(i), W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)],
-                        cam, camL, W(t).pyramid.level(level), o, false, &ol)) {
+                        cam, camL, W(t).pyramid.level(level), o, false, &ol, targetT(t))) {
               ++P.seen[i];
-              if (ol.energy <= o.outlier_rms * o.outlier_rms * ol.n) ++P.good[i];
+              if (obsOk(ol)) ++P.good[i];
             }
             continue;
           }
           if (!evalObs(p, hostIntensities(i), W(h), W(t), S[static_cast<size_t>(h)], S[static_cast<size_t>(t)], pair[static_cast<size_t>(t * nf + h)],
-                       cam, camL, W(t).pyramid.level(level), o, true, &ol)) {
-            if (act) Ec[c] += o.outlier_rms * o.outlier_rms * kPatternSize;  // left the image: a constant penalty
+                       cam, camL, W(t).pyramid.level(level), o, true, &ol, targetT(t))) {
+            if (act) Ec[c] += leftImageEnergy(t);  // left the image: a constant penalty
             continue;
           }
           ++P.seen[i];
-          const bool ok = ol.energy <= o.outlier_rms * o.outlier_rms * ol.n;
+          const bool ok = obsOk(ol);
           if (ok) ++P.good[i];
           if (set_mask) act = ok ? 1 : 0;
           if (!act) continue;
@@ -430,6 +527,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     setLevel(lvl);
     if (lvl < top)
       for (auto& a : active) std::fill(a.begin(), a.end(), 0);
+    if (tdist) fitTargets();
     evaluate(st, idepth, fc, true, cur);
     if (lvl == top) {
       rep.initial_rms = rmsOf(cur);

@@ -10,6 +10,7 @@
 #include <unordered_set>
 
 #include "dsmloop/frontend/point_selector.h"
+#include "dsmloop/mapping/covisible_selection.h"
 #include "dsmloop/place/corners.h"
 #include "dsmloop/system/window_rule.h"
 #include "grey8.h"
@@ -83,6 +84,27 @@ std::vector<Keyframe*> WindowMapper::covisible(const Keyframe& newest, const std
   }
   std::stable_sort(scored.begin(), scored.end(), [](const auto& a, const auto& b) { return a.first > b.first; });
   std::vector<Keyframe*> out;
+  if (options_.covisible_selection == "distance" && !scored.empty()) {
+    const PinholeCamera cam = camera();
+    auto project = [&](const Keyframe& k, std::vector<Vec2>& px) {
+      const SE3 T_nk = T_new_world * k.T_world_cam;
+      for (size_t j = 0; j < k.points.size(); j += 2) {
+        const MapPoint& p = k.points[j];
+        if (p.outlier) continue;
+        const Vec3 X = T_nk * (cam.unproject(Vec2(p.u, p.v)) / p.idepth);
+        if (X.z() <= 1e-3) continue;
+        const Vec2 uv = cam.project(X);
+        if (cam.inImage(uv, 0)) px.push_back(uv);
+      }
+    };
+    std::vector<Vec2> window_px;
+    for (const Keyframe* k : temporal) project(*k, window_px);
+    std::vector<CovisibleCandidate> cands(scored.size());
+    for (size_t i = 0; i < scored.size(); ++i) project(*scored[i].second, cands[i].pixels);
+    for (int i : selectByDistanceMap(cam.width, cam.height, window_px, cands, options_.covisible_keyframes))
+      out.push_back(scored[static_cast<size_t>(i)].second);
+    return out;
+  }
   for (size_t i = 0; i < scored.size() && static_cast<int>(out.size()) < options_.covisible_keyframes; ++i) out.push_back(scored[i].second);
   return out;
 }

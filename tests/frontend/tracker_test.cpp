@@ -297,3 +297,30 @@ TEST(Tracker, PointsInViewAreTheReferencePointsInTheFramesCoordinates) {
   EXPECT_GT(turned.size(), 0u);
   for (const Eigen::Vector3f& X : turned) EXPECT_TRUE(cam.inImage(cam.project(X.cast<double>()), 0));
 }
+
+TEST(Tracker, TDistributionRecoversTheKnownPoseAlsoWithAnOccluder) {
+  // robust tdist (a t fitted per level): the same bounds as with Huber on the clean frame; with
+  // a bright band painted over a tenth of the current frame (an occluder) still within 2 mm.
+  const Reference& ref = reference();
+  TrackerOptions o;
+  o.robust = "tdist";
+  Tracker tracker(odo_test::camera(), o);
+  tracker.setReference(&ref.pyr, ref.points);
+  const SE3 T_wc = currentPose(kMotion);
+  cv::Mat img = odo_test::synth().renderAt(T_wc).image.clone();
+  const SE3& T_true = moved().T_true;
+  for (const bool occluded : {false, true}) {
+    if (occluded) img(cv::Rect(img.cols / 3, 0, img.cols / 10, img.rows)).setTo(cv::Scalar(250));
+    const ImagePyramid cur(img, 5);
+    const TrackResult res = tracker.track(cur, SE3(), 0, 0);
+    const double et = transErr(res.T_cur_ref, T_true), er = rotErrDeg(res.T_cur_ref, T_true);
+    std::printf("tdist%s: error %.3f mm, %.4f deg; rmse %.2f inliers %.3f; t nu %.2f sigma %.2f\n",
+                occluded ? " (occluded)" : "", 1e3 * et, er, res.rmse, res.inlier_ratio, res.tdist_nu, res.tdist_sigma);
+    EXPECT_TRUE(res.ok);
+    EXPECT_LT(et, occluded ? 2e-3 : 1e-3);
+    EXPECT_LT(er, 0.1);
+    EXPECT_GT(res.tdist_nu, 0.5);
+    EXPECT_GT(res.tdist_sigma, 0.0);
+    EXPECT_LT(res.tdist_sigma, 10.0);
+  }
+}

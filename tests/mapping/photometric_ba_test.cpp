@@ -372,6 +372,47 @@ TEST(PhotometricBA, RefinesPoseAndDepthsOfRenderedKeyframes) {
   EXPECT_LT((s.kfs[2]->T_world_cam.inverse() * s.truth[2]).log().norm(), 1e-12);
 }
 
+TEST(PhotometricBA, TDistributionRefinesPoseAndDepthsAsHuberDoes) {
+  // robust tdist: a t fitted per target keyframe; the same bounds as the Huber test above, the
+  // fitted t's are reported, and a tenth of the target's image painted over (an occluder) neither
+  // stops the refinement nor throws away most points.
+  for (const bool occluded : {false, true}) {
+    const SE3 pose_error = odo_test::motion(0.004, -0.003, 0.005, 0.1 * kDeg, -0.15 * kDeg, 0.1 * kDeg);
+    BASetup s = baSetup(0.08, pose_error);
+    if (occluded) {
+      cv::Mat img = odo_test::synth().renderAt(s.truth[2]).image.clone();
+      img(cv::Rect(img.cols / 3, 0, img.cols / 10, img.rows)).setTo(cv::Scalar(250));
+      s.kfs[2]->pyramid = ImagePyramid(img, s.kfs[2]->pyramid.levels());
+    }
+    BundleAdjustmentOptions o;
+    o.iterations = 10;
+    o.robust = "tdist";
+    std::vector<Keyframe*> window;
+    for (auto& k : s.kfs) window.push_back(k.get());
+    const double d0 = medianDepthError(s);
+    const BundleAdjustmentReport rep = bundleAdjust(window, odo_test::camera(), o);
+    const SE3 d = s.truth[1].inverse() * s.kfs[1]->T_world_cam;
+    const double d1 = medianDepthError(s);
+    ASSERT_EQ(rep.tdist.size(), 3u);
+    std::printf("BA tdist%s: rms %.2f -> %.2f, %d outliers of %d; pose %.2f mm %.3f deg; depth error %.2f %% -> %.2f %%; "
+                "t: nu %.2f %.2f %.2f sigma %.2f %.2f %.2f\n",
+                occluded ? " (occluded)" : "", rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.points,
+                1e3 * d.translation().norm(), d.log().tail<3>().norm() / kDeg, 100 * d0, 100 * d1, rep.tdist[0].nu,
+                rep.tdist[1].nu, rep.tdist[2].nu, rep.tdist[0].sigma, rep.tdist[1].sigma, rep.tdist[2].sigma);
+    for (const StudentT& t : rep.tdist) {
+      EXPECT_GE(t.nu, 0.5);
+      EXPECT_LE(t.nu, 200.0);
+      EXPECT_GT(t.sigma, 0.0);
+      EXPECT_LT(t.sigma, 30.0);
+    }
+    EXPECT_LT(d.translation().norm(), 2.5e-3);
+    EXPECT_LT(d.log().tail<3>().norm() / kDeg, 0.05);
+    EXPECT_LT(d1, 0.5 * d0);
+    EXPECT_LT(d1, 0.03);
+    EXPECT_LT(rep.outliers_removed, rep.points / (occluded ? 4 : 10));
+  }
+}
+
 
 TEST(PhotometricBA, StaysAtTheTruth) {
   // True depths and poses: the BA must not walk away (only the residual interpolation bias).

@@ -1,6 +1,7 @@
 #pragma once
 // Frame tracking: coarse-to-fine direct image alignment (SE3 + affine brightness) of a frame
 // against the reference keyframe's projected inverse-depth map.
+#include <string>
 #include <vector>
 
 #include "dsmloop/geometry/se3.h"
@@ -8,6 +9,7 @@
 #include "dsmloop/io/camera.h"
 #include "dsmloop/mapping/map.h"
 #include "dsmloop/util/options.h"
+#include "dsmloop/util/student_t.h"
 
 namespace dsmloop {
 
@@ -21,12 +23,19 @@ struct TrackerOptions {
   int max_points = 6000;          ///< reference points used (evenly subsampled above this)
   double affine_prior = 0.0;      ///< weight of the prior pulling (a, b) to zero (0 = none)
   double max_affine_a = 1.0;      ///< |relative log gain| above this counts as lost
+  /// Robust model of the residuals: "huber" (huber_px) or "tdist" (DSM: a Student's t fitted to
+  /// each level's residuals at its start, IRLS weights from it, residuals beyond its
+  /// inlier_percentile quantile left out of the fit). The loss test (cutoff, lost_rmse,
+  /// min_inlier_ratio) is the same for both.
+  std::string robust = "huber";
+  double inlier_percentile = 0.95;  ///< tdist: quantile of the fitted t beyond which a residual is an outlier
 
   template <class V>
   void visit(V& v) {
     v("levels", levels); v("max_iterations", max_iterations); v("huber_px", huber_px);
     v("cutoff", cutoff); v("lost_rmse", lost_rmse); v("min_inlier_ratio", min_inlier_ratio);
     v("max_points", max_points); v("affine_prior", affine_prior); v("max_affine_a", max_affine_a);
+    v("robust", robust); v("inlier_percentile", inlier_percentile);
   }
   void check() const {
     requireOption(levels >= 1 && levels <= 8, "tracker.levels", "must be in [1, 8]");
@@ -38,6 +47,8 @@ struct TrackerOptions {
     requireOption(max_points >= 50, "tracker.max_points", "must be >= 50");
     requireOption(affine_prior >= 0, "tracker.affine_prior", "must be >= 0");
     requireOption(max_affine_a > 0, "tracker.max_affine_a", "must be > 0");
+    requireOption(robust == "huber" || robust == "tdist", "tracker.robust", "must be huber or tdist");
+    requireOption(inlier_percentile > 0.5 && inlier_percentile < 1, "tracker.inlier_percentile", "must be in (0.5, 1)");
   }
 };
 
@@ -58,6 +69,7 @@ struct TrackResult {
   int visible = 0;          ///< reference points that project into the image at the fit
   double flow_t = 0;      ///< RMS optical flow caused by translation only (px)
   double flow_rt = 0;     ///< RMS optical flow caused by rotation and translation (px)
+  double tdist_nu = 0, tdist_sigma = 0;  ///< robust tdist: the t fitted at level 0 (0: Huber)
 };
 
 class Tracker {
@@ -84,9 +96,16 @@ class Tracker {
     float u, v, idepth, ref_i;
     Eigen::Vector3f ray;  // (u - cx) / fx, (v - cy) / fy, 1 at this level
   };
-  double evaluate(const ImagePyramid& cur, int level, const SE3& T, double a, double b, double huber,
+  /// The robust model of one level: Huber (tdist false) or a fitted t with its outlier threshold.
+  struct Robust {
+    double huber = 9.0;
+    bool tdist = false;
+    StudentT t;
+    double threshold = 0;
+  };
+  double evaluate(const ImagePyramid& cur, int level, const SE3& T, double a, double b, const Robust& robust,
                   double cutoff, Eigen::Matrix<double, 8, 8>* H, Eigen::Matrix<double, 8, 1>* g,
-                  int* n_in, int* n_total, double* sum_sq_in) const;
+                  int* n_in, int* n_total, double* sum_sq_in, std::vector<float>* residuals = nullptr) const;
 
   std::vector<PinholeCamera> cams_;
   TrackerOptions options_;

@@ -1,14 +1,16 @@
 #pragma once
 // Windowed photometric bundle adjustment: keyframe poses, affine brightness (a, b) and point
 // inverse depths, Gauss-Newton/Levenberg-Marquardt with the Schur complement on the depths.
-// Huber weights times gradient-dependent weights; observations with a large residual are dropped,
+// Huber (or Student's t) weights times gradient-dependent weights; observations with a large residual are dropped,
 // points seen well by no other keyframe are flagged as outliers. Optionally coarse to fine (DSM):
 // a few iterations on coarser pyramid levels first (`coarse_levels`, off by default).
+#include <string>
 #include <vector>
 
 #include "dsmloop/io/camera.h"
 #include "dsmloop/mapping/map.h"
 #include "dsmloop/util/options.h"
+#include "dsmloop/util/student_t.h"
 
 namespace dsmloop {
 
@@ -32,6 +34,14 @@ struct BundleAdjustmentOptions {
   /// c is held in a window whose marginal information on it (BundleAdjustmentReport::
   /// focal_information) is below this (0: never held).
   double focal_min_information = 0.0;
+  /// Robust model: "huber" (huber_px, observations with an RMS energy above outlier_rms are
+  /// dropped) or "tdist" (DSM: a Student's t per target keyframe, fitted at the start of the call
+  /// to the gradient-weighted residuals of the observations into it; IRLS weights from it; an
+  /// observation is dropped when more than max_bad_share of its pixels lie beyond the t's
+  /// inlier_percentile quantile). Only bundleAdjust has tdist (the Ceres solver is Huber only).
+  std::string robust = "huber";
+  double inlier_percentile = 0.95;
+  double max_bad_share = 0.3;
 
   template <class V>
   void visit(V& v) {
@@ -40,6 +50,7 @@ struct BundleAdjustmentOptions {
     v("gradient_weight_c", gradient_weight_c); v("min_relative_decrease", min_relative_decrease);
     v("later_attempts", later_attempts); v("coarse_levels", coarse_levels); v("coarse_iterations", coarse_iterations);
     v("focal_prior", focal_prior); v("focal_min_information", focal_min_information);
+    v("robust", robust); v("inlier_percentile", inlier_percentile); v("max_bad_share", max_bad_share);
   }
   void check() const {
     requireOption(iterations >= 1, "ba.iterations", "must be >= 1");
@@ -53,6 +64,9 @@ struct BundleAdjustmentOptions {
     requireOption(coarse_iterations >= 1, "ba.coarse_iterations", "must be >= 1");
     requireOption(focal_prior >= 0, "ba.focal_prior", "must be >= 0");
     requireOption(focal_min_information >= 0, "ba.focal_min_information", "must be >= 0");
+    requireOption(robust == "huber" || robust == "tdist", "ba.robust", "must be huber or tdist");
+    requireOption(inlier_percentile > 0.5 && inlier_percentile < 1, "ba.inlier_percentile", "must be in (0.5, 1)");
+    requireOption(max_bad_share > 0 && max_bad_share <= 1, "ba.max_bad_share", "must be in (0, 1]");
   }
 };
 
@@ -68,6 +82,8 @@ struct BundleAdjustmentReport {
   int outliers_removed = 0;
   int passes = 0;  ///< evaluations of all observations (the cost unit)
   double focal_information = 0;  ///< with the focal variable: its marginal information in the window at the start
+  /// robust tdist: the t fitted per keyframe of the window (at level 0; nu 0 where none was fitted)
+  std::vector<StudentT> tdist;
 };
 
 /// Residuals of one observation (a point of `host` seen in `target`) and their Jacobians, as the

@@ -29,6 +29,11 @@ struct SystemOptions {
   double window_min_visible = 0.05; ///< a keyframe leaves the window when less of it is visible in the newest
   int covisible_keyframes = 2;      ///< older keyframes of the map added to the window when covisible (LMCW)
   double covisible_min_ratio = 0.3; ///< share of an old keyframe's points seen by the newest one
+  /// How the covisible keyframes are chosen among those that pass covisible_min_ratio: "share"
+  /// (the largest share of their points in the newest keyframe's view) or "distance" (DSM: those
+  /// that fill the regions of the newest keyframe the temporal window leaves empty, by a distance
+  /// map over the projected points; mapping/covisible_selection.h).
+  std::string covisible_selection = "share";
   int anchor_keyframes = 3;         ///< newest keyframes that left the window added to the BA as fixed targets (scale anchor)
   int active_points = 2000;         ///< active points wanted in the window
   double activate_max_rel_interval = 0.5;  ///< activate a candidate when (max-min)/idepth < this
@@ -61,7 +66,7 @@ struct SystemOptions {
   void visit(V& v) {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
-    v("covisible_min_ratio", covisible_min_ratio); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
+    v("covisible_min_ratio", covisible_min_ratio); v("covisible_selection", covisible_selection); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
     v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("tracker_min_explained", tracker_min_explained); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("mapper_delay_ms", mapper_delay_ms); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("loop", loop); v("seed", seed);
   }
@@ -73,6 +78,7 @@ struct SystemOptions {
     requireOption(covisible_keyframes >= 0, "covisible_keyframes", "must be >= 0");
     requireOption(anchor_keyframes >= 0, "anchor_keyframes", "must be >= 0");
     requireOption(covisible_min_ratio > 0 && covisible_min_ratio <= 1, "covisible_min_ratio", "must be in (0, 1]");
+    requireOption(covisible_selection == "share" || covisible_selection == "distance", "covisible_selection", "must be share or distance");
     requireOption(dormant_after >= 0, "dormant_after", "must be >= 0");
     requireOption(mapper_delay_ms >= 0 && mapper_delay_ms <= 10000, "mapper_delay_ms", "must be in [0, 10000]");
     requireOption(backfill_frames >= 0, "backfill_frames", "must be >= 0");
