@@ -307,58 +307,76 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     return tdist ? tts[static_cast<size_t>(t)].out_energy * kPatternSize : o.outlier_rms * o.outlier_rms * kPatternSize;
   };
   auto fitTargets = [&]() {
-    const PinholeCamera cam = cam_given.withFocalScale(std::exp(fc));
-    const PinholeCamera camL = cam.scaled(level);
-    std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
-    for (int h = 0; h < nf; ++h)
-      for (int t = 0; t < nf; ++t) {
-        const SE3 T_th = st[static_cast<size_t>(t)].T_cw * st[static_cast<size_t>(h)].T_cw.inverse();
-        pair[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
-      }
-    std::vector<std::vector<std::vector<float>>> res(nchunks, std::vector<std::vector<float>>(static_cast<size_t>(nf)));
-    tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
-      ObsLin ol;
-      float e[kPatternSize];
-      for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
-        const int h = pts[i].host;
-        MapPoint p = *pts[i].p;
-        p.idepth = idepth[i];
-        for (int t = 0; t < nf; ++t) {
-          if (t == h) continue;
-          if (evalObs(p, hostIntensities(i), W(h), W(t), st[static_cast<size_t>(h)], st[static_cast<size_t>(t)],
-                      pair[static_cast<size_t>(t * nf + h)], cam, camL, W(t).pyramid.level(level), o, false, &ol, nullptr, e))
-            res[c][static_cast<size_t>(t)].insert(res[c][static_cast<size_t>(t)].end(), e, e + kPatternSize);
-        }
-      }
-    });
-    StudentTFitOptions fo;
-    fo.outlier_range = 255.0;
-    fo.max_iterations = 50;
-    fo.tolerance = 1e-3;
-    auto subsample = [](std::vector<float>& v, size_t max_n) {
-      if (v.size() <= max_n) return;
-      const size_t step = (v.size() + max_n - 1) / max_n;
-      size_t k = 0;
-      for (size_t i = 0; i < v.size(); i += step) v[k++] = v[i];
-      v.resize(k);
-    };
-    std::vector<std::vector<float>> per(static_cast<size_t>(nf));
-    std::vector<float> all;
+    // At level 0 a keyframe's t is fitted once, in the first BA it is a target of (DSM), and kept
+    // in the keyframe; coarse levels are fitted in every call.
+    std::vector<char> need(static_cast<size_t>(nf), 0);
+    bool any = false;
     for (int t = 0; t < nf; ++t) {
-      for (size_t c = 0; c < nchunks; ++c) per[static_cast<size_t>(t)].insert(per[static_cast<size_t>(t)].end(), res[c][static_cast<size_t>(t)].begin(), res[c][static_cast<size_t>(t)].end());
-      std::vector<float> sub = per[static_cast<size_t>(t)];
-      subsample(sub, 2000);
-      all.insert(all.end(), sub.begin(), sub.end());
+      need[static_cast<size_t>(t)] = level > 0 || !(W(t).residual_t.nu > 0);
+      any = any || need[static_cast<size_t>(t)];
     }
-    subsample(all, 8000);
-    const StudentTFit pooled = fitStudentT(all, fo);
-    const StudentT pooled_t = pooled.ok ? pooled.dist : StudentT{};
+    if (any) {
+      const PinholeCamera cam = cam_given.withFocalScale(std::exp(fc));
+      const PinholeCamera camL = cam.scaled(level);
+      std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
+      for (int h = 0; h < nf; ++h)
+        for (int t = 0; t < nf; ++t) {
+          const SE3 T_th = st[static_cast<size_t>(t)].T_cw * st[static_cast<size_t>(h)].T_cw.inverse();
+          pair[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
+        }
+      std::vector<std::vector<std::vector<float>>> res(nchunks, std::vector<std::vector<float>>(static_cast<size_t>(nf)));
+      tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
+        ObsLin ol;
+        float e[kPatternSize];
+        for (size_t i = c * kChunk; i < std::min(np, (c + 1) * kChunk); ++i) {
+          const int h = pts[i].host;
+          MapPoint p = *pts[i].p;
+          p.idepth = idepth[i];
+          for (int t = 0; t < nf; ++t) {
+            if (t == h || !need[static_cast<size_t>(t)]) continue;
+            if (evalObs(p, hostIntensities(i), W(h), W(t), st[static_cast<size_t>(h)], st[static_cast<size_t>(t)],
+                        pair[static_cast<size_t>(t * nf + h)], cam, camL, W(t).pyramid.level(level), o, false, &ol, nullptr, e))
+              res[c][static_cast<size_t>(t)].insert(res[c][static_cast<size_t>(t)].end(), e, e + kPatternSize);
+          }
+        }
+      });
+      StudentTFitOptions fo;
+      fo.outlier_range = 255.0;
+      fo.max_iterations = 30;
+      fo.tolerance = 1e-2;
+      auto subsample = [](std::vector<float>& v, size_t max_n) {
+        if (v.size() <= max_n) return;
+        const size_t step = (v.size() + max_n - 1) / max_n;
+        size_t k = 0;
+        for (size_t i = 0; i < v.size(); i += step) v[k++] = v[i];
+        v.resize(k);
+      };
+      std::vector<std::vector<float>> per(static_cast<size_t>(nf));
+      std::vector<float> all;
+      for (int t = 0; t < nf; ++t) {
+        if (!need[static_cast<size_t>(t)]) continue;
+        for (size_t c = 0; c < nchunks; ++c)
+          per[static_cast<size_t>(t)].insert(per[static_cast<size_t>(t)].end(), res[c][static_cast<size_t>(t)].begin(), res[c][static_cast<size_t>(t)].end());
+        std::vector<float> sub = per[static_cast<size_t>(t)];
+        subsample(sub, 1000);
+        all.insert(all.end(), sub.begin(), sub.end());
+      }
+      // A target with few residuals of its own takes the fit of all the new ones together.
+      subsample(all, 4000);
+      const StudentTFit pooled = fitStudentT(all, fo);
+      const StudentT pooled_t = pooled.ok ? pooled.dist : StudentT{};
+      for (int t = 0; t < nf; ++t) {
+        if (!need[static_cast<size_t>(t)]) continue;
+        std::vector<float>& v = per[static_cast<size_t>(t)];
+        subsample(v, 1500);
+        const StudentTFit f = v.size() >= 400 ? fitStudentT(v, fo, pooled_t) : StudentTFit{};
+        tts[static_cast<size_t>(t)].t = f.ok ? f.dist : pooled_t;
+        if (level == 0) W(t).residual_t = tts[static_cast<size_t>(t)].t;
+      }
+    }
     for (int t = 0; t < nf; ++t) {
-      std::vector<float>& v = per[static_cast<size_t>(t)];
-      subsample(v, 5000);
-      const StudentTFit f = v.size() >= 400 ? fitStudentT(v, fo, pooled_t) : StudentTFit{};
       TargetT& tt = tts[static_cast<size_t>(t)];
-      tt.t = f.ok ? f.dist : pooled_t;
+      if (!need[static_cast<size_t>(t)]) tt.t = W(t).residual_t;
       tt.threshold = tt.t.quantile(o.inlier_percentile);
       tt.out_energy = tt.t.energy(tt.threshold);
     }

@@ -125,19 +125,19 @@ StudentTFit fitStudentT(const std::vector<float>& x, const StudentTFitOptions& o
   double share = mixture ? o.initial_inlier_share : 1.0;
   std::vector<double> x2(n);
   for (size_t i = 0; i < n; ++i) x2[i] = ax[i] * ax[i];
-  // For the nu step the samples are binned by q = x^2 / sigma^2 (log-spaced, 2.3 % wide; each bin
-  // holds its responsibility-weighted count and mean q), so the likelihood in nu costs a few
+  // For the nu step the samples are binned by q = x^2 / sigma^2 (log-spaced, 0.05 decades; each
+  // bin holds its responsibility-weighted count and mean q), so the likelihood in nu costs about a
   // hundred terms per evaluation, not n.
-  constexpr int kBins = 1200;
-  constexpr double kLogQMin = -12 * 2.302585092994046, kBinWidth = 0.02 * 2.302585092994046;  // q from 1e-12, 0.02 decades
-  std::vector<double> bin_g(kBins), bin_gq(kBins);
+  constexpr int kBins = 480;
+  constexpr double kLogQMin = -12 * 2.302585092994046, kBinWidth = 0.05 * 2.302585092994046;  // q from 1e-12
+  std::vector<double> bin_g(kBins), bin_gq(kBins), g;
   std::vector<int> used_bins;
   for (int it = 0; it < o.max_iterations; ++it) {
     // E-step: the t part's responsibility g and the latent precision weight w of each sample.
     const double ln_norm = std::lgamma(0.5 * (d.nu + 1)) - std::lgamma(0.5 * d.nu) - 0.5 * std::log(d.nu * kPi) - std::log(d.sigma);
     const double s2 = d.sigma * d.sigma;
     double sum_g = 0, sum_gw = 0, sum_gwx2 = 0;
-    std::vector<double> g(n, 1.0);
+    g.assign(n, 1.0);
     for (size_t i = 0; i < n; ++i) {
       const double q = x2[i] / s2;
       if (mixture) {
@@ -180,11 +180,15 @@ StudentTFit fitStudentT(const std::vector<float>& x, const StudentTFitOptions& o
       return total_g * (std::lgamma(0.5 * (nu + 1)) - std::lgamma(0.5 * nu) - 0.5 * std::log(nu)) - 0.5 * (nu + 1) * s;
     };
     {
+      // Within a factor of 4 of the current nu (a step of the iteration rarely goes further; the
+      // next one continues), to a tenth of the tolerance.
       constexpr double phi = 0.6180339887498949;
-      double a = std::log(o.nu_min), bnd = std::log(o.nu_max);
+      const double ln = std::log(d.nu);
+      double a = std::max(std::log(o.nu_min), ln - 1.4), bnd = std::min(std::log(o.nu_max), ln + 1.4);
       double c1 = bnd - phi * (bnd - a), c2 = a + phi * (bnd - a);
       double f1 = loglik(std::exp(c1)), f2 = loglik(std::exp(c2));
-      for (int k = 0; k < 40 && bnd - a > 1e-5; ++k) {
+      const double log_tol = std::max(0.1 * o.tolerance, 1e-7);
+      for (int k = 0; k < 60 && bnd - a > log_tol; ++k) {
         if (f1 > f2) { bnd = c2; c2 = c1; f2 = f1; c1 = bnd - phi * (bnd - a); f1 = loglik(std::exp(c1)); }
         else { a = c1; c1 = c2; f1 = f2; c2 = a + phi * (bnd - a); f2 = loglik(std::exp(c2)); }
       }

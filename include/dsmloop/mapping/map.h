@@ -11,6 +11,7 @@
 #include "dsmloop/geometry/se3.h"
 #include "dsmloop/image/compact_image.h"
 #include "dsmloop/image/pyramid.h"
+#include "dsmloop/util/student_t.h"
 #include "dsmloop/io/camera.h"
 
 namespace dsmloop {
@@ -70,6 +71,9 @@ struct Keyframe {
   AffineLight light;
   double exposure = 1.0;
   bool fixed = false;  ///< outside the optimisation window
+  /// BA robust tdist: the t-distribution of the residuals into this keyframe, fitted in the first
+  /// BA it is a target of (DSM fits a keyframe's once, when it is new) and kept (nu 0: not yet).
+  StudentT residual_t{0.0, 0.0};
   /// Pyramid of the keyframe's image. Released while the keyframe is dormant (outside the window
   /// and not covisible for a while) and rebuilt from the image when it is used again: the same
   /// values, so results do not depend on when that happens.

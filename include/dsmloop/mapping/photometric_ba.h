@@ -35,8 +35,9 @@ struct BundleAdjustmentOptions {
   /// focal_information) is below this (0: never held).
   double focal_min_information = 0.0;
   /// Robust model: "huber" (huber_px, observations with an RMS energy above outlier_rms are
-  /// dropped) or "tdist" (DSM: a Student's t per target keyframe, fitted at the start of the call
-  /// to the gradient-weighted residuals of the observations into it; IRLS weights from it; an
+  /// dropped) or "tdist" (DSM: a Student's t per target keyframe, fitted to the gradient-weighted
+  /// residuals of the observations into it in the first call it is a target of and kept in the
+  /// keyframe, Keyframe::residual_t; coarse levels fitted in every call; IRLS weights from it; an
   /// observation is dropped when more than max_bad_share of its pixels lie beyond the t's
   /// inlier_percentile quantile). Only bundleAdjust has tdist (the Ceres solver is Huber only).
   std::string robust = "huber";
@@ -82,7 +83,7 @@ struct BundleAdjustmentReport {
   int outliers_removed = 0;
   int passes = 0;  ///< evaluations of all observations (the cost unit)
   double focal_information = 0;  ///< with the focal variable: its marginal information in the window at the start
-  /// robust tdist: the t fitted per keyframe of the window (at level 0; nu 0 where none was fitted)
+  /// robust tdist: the t of each keyframe of the window (at level 0; fitted in this call or kept from an earlier one)
   std::vector<StudentT> tdist;
 };
 
