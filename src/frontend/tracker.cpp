@@ -201,12 +201,7 @@ TrackResult Tracker::track(const ImagePyramid& cur, const SE3& T_cur_ref_init, d
       // (it defines the objective). All residuals in the image enter the fit; the outlier part
       // of the mixture (uniform over the grey-level range) takes the gross ones.
       evaluate(cur, level, T, a, b, rob, cutoff, nullptr, nullptr, nullptr, nullptr, nullptr, &fit_residuals);
-      if (fit_residuals.size() > 1000) {  // an even subsample: as good a fit (nu and sigma within a few %), less cost
-        const size_t step = (fit_residuals.size() + 999) / 1000;
-        size_t k = 0;
-        for (size_t i = 0; i < fit_residuals.size(); i += step) fit_residuals[k++] = fit_residuals[i];
-        fit_residuals.resize(k);
-      }
+      evenSubsample(fit_residuals, 1000);
       StudentTFitOptions fo;
       fo.outlier_range = 255.0;
       fo.max_iterations = 20;

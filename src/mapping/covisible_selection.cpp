@@ -1,7 +1,6 @@
 #include "dsmloop/mapping/covisible_selection.h"
 
 #include <algorithm>
-#include <limits>
 
 namespace dsmloop {
 
@@ -25,7 +24,6 @@ std::vector<int> cellDistanceMap(const std::vector<char>& marked, int w, int h) 
       if (x + 1 < w) v = std::min(v, at(x + 1, y) + 1);
       if (y + 1 < h) v = std::min(v, at(x, y + 1) + 1);
     }
-  for (int& v : d) v = std::min(v, far);
   return d;
 }
 

@@ -294,9 +294,20 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
       }
     }
   };
-  // Robust tdist: a t per target keyframe, fitted at the start of each level to the
-  // gradient-weighted residuals of the observations into it (held during the level: it defines
-  // the objective); a target with few residuals takes the fit of all of them.
+  // Pose of every host in every target's camera (index t * nf + h) at the states S.
+  auto pairPoses = [&](const std::vector<FrameState>& S) {
+    std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
+    for (int h = 0; h < nf; ++h)
+      for (int t = 0; t < nf; ++t) {
+        const SE3 T_th = S[static_cast<size_t>(t)].T_cw * S[static_cast<size_t>(h)].T_cw.inverse();
+        pair[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
+      }
+    return pair;
+  };
+  // Robust tdist: a t per target keyframe on the gradient-weighted residuals of the observations
+  // into it (fitTargets: at level 0 once per keyframe, at coarse levels in every call), held
+  // during the level (it defines the objective); a target with few residuals of its own takes the
+  // fit of all the new ones together.
   const bool tdist = o.robust == "tdist";
   std::vector<TargetT> tts(static_cast<size_t>(nf));
   auto targetT = [&](int t) -> const TargetT* { return tdist ? &tts[static_cast<size_t>(t)] : nullptr; };
@@ -318,12 +329,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
     if (any) {
       const PinholeCamera cam = cam_given.withFocalScale(std::exp(fc));
       const PinholeCamera camL = cam.scaled(level);
-      std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
-      for (int h = 0; h < nf; ++h)
-        for (int t = 0; t < nf; ++t) {
-          const SE3 T_th = st[static_cast<size_t>(t)].T_cw * st[static_cast<size_t>(h)].T_cw.inverse();
-          pair[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
-        }
+      const std::vector<PairPose> pair = pairPoses(st);
       std::vector<std::vector<std::vector<float>>> res(nchunks, std::vector<std::vector<float>>(static_cast<size_t>(nf)));
       tbb::parallel_for(size_t(0), nchunks, [&](size_t c) {
         ObsLin ol;
@@ -344,13 +350,6 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
       fo.outlier_range = 255.0;
       fo.max_iterations = 30;
       fo.tolerance = 1e-2;
-      auto subsample = [](std::vector<float>& v, size_t max_n) {
-        if (v.size() <= max_n) return;
-        const size_t step = (v.size() + max_n - 1) / max_n;
-        size_t k = 0;
-        for (size_t i = 0; i < v.size(); i += step) v[k++] = v[i];
-        v.resize(k);
-      };
       std::vector<std::vector<float>> per(static_cast<size_t>(nf));
       std::vector<float> all;
       for (int t = 0; t < nf; ++t) {
@@ -358,17 +357,17 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
         for (size_t c = 0; c < nchunks; ++c)
           per[static_cast<size_t>(t)].insert(per[static_cast<size_t>(t)].end(), res[c][static_cast<size_t>(t)].begin(), res[c][static_cast<size_t>(t)].end());
         std::vector<float> sub = per[static_cast<size_t>(t)];
-        subsample(sub, 1000);
+        evenSubsample(sub, 1000);
         all.insert(all.end(), sub.begin(), sub.end());
       }
       // A target with few residuals of its own takes the fit of all the new ones together.
-      subsample(all, 4000);
+      evenSubsample(all, 4000);
       const StudentTFit pooled = fitStudentT(all, fo);
       const StudentT pooled_t = pooled.ok ? pooled.dist : StudentT{};
       for (int t = 0; t < nf; ++t) {
         if (!need[static_cast<size_t>(t)]) continue;
         std::vector<float>& v = per[static_cast<size_t>(t)];
-        subsample(v, 1500);
+        evenSubsample(v, 1500);
         const StudentTFit f = v.size() >= 400 ? fitStudentT(v, fo, pooled_t) : StudentTFit{};
         tts[static_cast<size_t>(t)].t = f.ok ? f.dist : pooled_t;
         if (level == 0) W(t).residual_t = tts[static_cast<size_t>(t)].t;
@@ -400,12 +399,7 @@ BundleAdjustmentReport bundleAdjust(const std::vector<Keyframe*>& window, const 
   auto evaluate = [&](const std::vector<FrameState>& S, const std::vector<float>& ids, double c_state, bool set_mask, Pass& P) {
     const PinholeCamera cam = cam_given.withFocalScale(std::exp(c_state));
     const PinholeCamera camL = cam.scaled(level);
-    std::vector<PairPose> pair(static_cast<size_t>(nf * nf));
-    for (int h = 0; h < nf; ++h)
-      for (int t = 0; t < nf; ++t) {
-        const SE3 T_th = S[static_cast<size_t>(t)].T_cw * S[static_cast<size_t>(h)].T_cw.inverse();
-        pair[static_cast<size_t>(t * nf + h)] = {T_th.rotation(), T_th.translation()};
-      }
+    const std::vector<PairPose> pair = pairPoses(S);
     std::vector<Mat8> A(static_cast<size_t>(nf * nf), Mat8::Zero());
     for (int h = 0; h < nf; ++h)
       for (int t = 0; t < nf; ++t) {

@@ -31,17 +31,31 @@ std::vector<Keyframe*> WindowMapper::window() { return window_; }
 
 PinholeCamera WindowMapper::camera() const { return cam_.withFocalScale(std::exp(focal_log_scale_)); }
 
-std::optional<double> WindowMapper::visibleShare(const Keyframe& k, const SE3& T_new_world, size_t stride, double border) const {
+namespace {
+// Projects every `stride`-th point of `k` (outliers left out) into the camera `cam` at
+// camera-from-world `T_new_world`; `in_view(uv)` for each that lands at least `border` pixels
+// inside the image in front of it. Returns the number of points tried.
+template <class F>
+int forEachPointInView(const Keyframe& k, const SE3& T_new_world, const PinholeCamera& cam, size_t stride, double border,
+                       F&& in_view) {
   const SE3 T_nk = T_new_world * k.T_world_cam;
-  const PinholeCamera cam = camera();
-  int seen = 0, n = 0;
+  int n = 0;
   for (size_t j = 0; j < k.points.size(); j += stride) {
     const MapPoint& p = k.points[j];
     if (p.outlier) continue;
     ++n;
     const Vec3 X = T_nk * (cam.unproject(Vec2(p.u, p.v)) / p.idepth);
-    if (X.z() > 1e-3 && cam.inImage(cam.project(X), border)) ++seen;
+    if (X.z() <= 1e-3) continue;
+    const Vec2 uv = cam.project(X);
+    if (cam.inImage(uv, border)) in_view(uv);
   }
+  return n;
+}
+}  // namespace
+
+std::optional<double> WindowMapper::visibleShare(const Keyframe& k, const SE3& T_new_world, size_t stride, double border) const {
+  int seen = 0;
+  const int n = forEachPointInView(k, T_new_world, camera(), stride, border, [&](const Vec2&) { ++seen; });
   if (n == 0) return std::nullopt;
   return static_cast<double>(seen) / n;
 }
@@ -87,15 +101,7 @@ std::vector<Keyframe*> WindowMapper::covisible(const Keyframe& newest, const std
   if (options_.covisible_selection == "distance" && !scored.empty()) {
     const PinholeCamera cam = camera();
     auto project = [&](const Keyframe& k, std::vector<Vec2>& px) {
-      const SE3 T_nk = T_new_world * k.T_world_cam;
-      for (size_t j = 0; j < k.points.size(); j += 2) {
-        const MapPoint& p = k.points[j];
-        if (p.outlier) continue;
-        const Vec3 X = T_nk * (cam.unproject(Vec2(p.u, p.v)) / p.idepth);
-        if (X.z() <= 1e-3) continue;
-        const Vec2 uv = cam.project(X);
-        if (cam.inImage(uv, 0)) px.push_back(uv);
-      }
+      forEachPointInView(k, T_new_world, cam, 2, 0, [&](const Vec2& uv) { px.push_back(uv); });
     };
     std::vector<Vec2> window_px;
     for (const Keyframe* k : temporal) project(*k, window_px);

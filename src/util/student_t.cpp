@@ -106,6 +106,14 @@ double StudentT::energy(double x) const {
   return sigma * sigma * (nu + 1.0) * std::log1p(s * s / nu);
 }
 
+void evenSubsample(std::vector<float>& v, size_t max_n) {
+  if (max_n == 0 || v.size() <= max_n) return;
+  const size_t step = (v.size() + max_n - 1) / max_n;
+  size_t k = 0;
+  for (size_t i = 0; i < v.size(); i += step) v[k++] = v[i];
+  v.resize(k);
+}
+
 StudentTFit fitStudentT(const std::vector<float>& x, const StudentTFitOptions& o, const StudentT& start) {
   StudentTFit fit;
   fit.dist = start;

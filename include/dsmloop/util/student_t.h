@@ -9,6 +9,7 @@
 // it the t part describes the residuals of the points that fit. The location is held at 0 (a
 // photometric residual of a right pose has no offset once the affine brightness is fitted; DSM
 // holds it at 0 too).
+#include <cstddef>
 #include <vector>
 
 namespace dsmloop {
@@ -49,6 +50,10 @@ struct StudentTFit {
 /// Fits nu and sigma to `x` by maximum likelihood, starting from `start` (sigma of the start is
 /// replaced by 1.4826 times the samples' median absolute value when that is positive).
 StudentTFit fitStudentT(const std::vector<float>& x, const StudentTFitOptions& options = {}, const StudentT& start = {});
+
+/// Keeps at most `max_n` of the samples, evenly spaced (every k-th from the first): a fit to such a
+/// subsample is as good (nu and sigma within a few %) and costs less.
+void evenSubsample(std::vector<float>& samples, size_t max_n);
 
 /// Digamma function psi(x) for x > 0 (exposed for tests).
 double digamma(double x);
