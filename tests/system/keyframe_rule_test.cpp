@@ -49,6 +49,26 @@ TEST(KeyframeRule, ResidualGrowthAndTimeWantAKeyframe) {
   EXPECT_TRUE(decideKeyframe(calmFit(), KeyframeOptions{}, kWh, 6.0, 2.5).wanted);
 }
 
+TEST(KeyframeRule, RmseFloorKeepsInterpolationNoiseFromDoublingASmallFirstRmse) {
+  // A hovering camera: the first frame against the new keyframe fits to 1.2 grey levels, a later
+  // one with a tenth of a pixel of motion to 3.1 (interpolation noise), no flow.
+  TrackResult r = calmFit();
+  r.rmse = 3.1;
+  r.flow_t = r.flow_rt = 0.1;
+  KeyframeOptions dso;
+  dso.rmse_floor = 0;
+  EXPECT_TRUE(decideKeyframe(r, dso, kWh, 1.2, 0.5).wanted);  // > 2 x 1.2: DSO's rule
+  const KeyframeOptions o;                                     // the default floor, 3
+  EXPECT_DOUBLE_EQ(o.rmse_floor, 3.0);
+  EXPECT_FALSE(decideKeyframe(r, o, kWh, 1.2, 0.5).wanted);   // < 2 x 3
+  r.rmse = 6.5;                                              // the reference stopped explaining the frame
+  EXPECT_TRUE(decideKeyframe(r, o, kWh, 1.2, 0.5).wanted);
+  // Above the floor the first RMSE decides, as without it.
+  r.rmse = 13.0;
+  EXPECT_TRUE(decideKeyframe(r, o, kWh, 6.0, 0.1).wanted);
+  EXPECT_FALSE(decideKeyframe(r, o, kWh, 7.0, 0.1).wanted);
+}
+
 TEST(KeyframeRule, PoorlyExplainedViewWantsAnUrgentKeyframe) {
   // All reference points still in view, but only 85 % of them fit (part of the scene moved).
   TrackResult r = calmFit();
