@@ -7,10 +7,9 @@
 #include <cstdio>
 #include <filesystem>
 
-#include "dsmloop/io/dataset.h"
-#include "dsmloop/io/frame_stream.h"
 #include "dsmloop/synth/synth.h"
 #include "dsmloop/system/system.h"
+#include "run_system.h"
 
 namespace dsmloop {
 namespace {
@@ -58,39 +57,33 @@ class CovisibleRevisit : public ::testing::Test {
   static void TearDownTestSuite() { fs::remove_all(root_); }
 
   static Coverage run(const std::string& selection) {
-    auto ds = openDataset(root_);
-    FrameStreamOptions fso;
-    fso.photometric = false;
-    FrameStream stream(*ds, fso);
     SystemOptions so;
     so.mapping_thread = false;
     so.vocabulary = "none";
     so.covisible_selection = selection;
-    const PinholeCamera cam = stream.camera();
-    System system(cam, so);
     Coverage c;
-    system.setBundleAdjustmentHook([&](const std::vector<Keyframe*>& kfs, size_t targets_only) {
-      const size_t hosts = kfs.size() - targets_only;
-      // The window's keyframes come first (the oldest fixed), then the covisible ones (fixed).
-      std::vector<const Keyframe*> temporal, all;
-      const Keyframe* newest = nullptr;
-      bool any_covisible = false;
-      for (size_t i = 0; i < hosts; ++i) {
-        const bool covisible = i > 0 && kfs[i]->fixed;
-        if (!covisible) temporal.push_back(kfs[i]);
-        any_covisible = any_covisible || covisible;
-        all.push_back(kfs[i]);
-        if (!covisible && (!newest || kfs[i]->id > newest->id)) newest = kfs[i];
-      }
-      if (!any_covisible || !newest) return;
-      const std::vector<char> a = cellsCovered(*newest, all, cam), t = cellsCovered(*newest, temporal, cam);
-      int gained = 0;
-      for (size_t k = 0; k < a.size(); ++k) gained += a[k] && !t[k];
-      ++c.bas_with_covisible;
-      c.gain_sum += static_cast<double>(gained) / static_cast<double>(a.size());
-    });
-    while (auto f = stream.next()) system.addFrame(f->index, f->t_ns, f->image, f->exposure_ms.value_or(0.0));
-    system.finish();
+    test::runSystemOver(root_, so, [&](System& system, const PinholeCamera& cam) {
+      system.setBundleAdjustmentHook([&c, cam](const std::vector<Keyframe*>& kfs, size_t targets_only) {
+        const size_t hosts = kfs.size() - targets_only;
+        // The window's keyframes come first (the oldest fixed), then the covisible ones (fixed).
+        std::vector<const Keyframe*> temporal, all;
+        const Keyframe* newest = nullptr;
+        bool any_covisible = false;
+        for (size_t i = 0; i < hosts; ++i) {
+          const bool covisible = i > 0 && kfs[i]->fixed;
+          if (!covisible) temporal.push_back(kfs[i]);
+          any_covisible = any_covisible || covisible;
+          all.push_back(kfs[i]);
+          if (!covisible && (!newest || kfs[i]->id > newest->id)) newest = kfs[i];
+        }
+        if (!any_covisible || !newest) return;
+        const std::vector<char> a = cellsCovered(*newest, all, cam), t = cellsCovered(*newest, temporal, cam);
+        int gained = 0;
+        for (size_t k = 0; k < a.size(); ++k) gained += a[k] && !t[k];
+        ++c.bas_with_covisible;
+        c.gain_sum += static_cast<double>(gained) / static_cast<double>(a.size());
+      });
+    }, test::addFrame, [](System&) {});
     return c;
   }
   static inline std::string root_;

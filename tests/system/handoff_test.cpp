@@ -14,6 +14,7 @@
 #include "dsmloop/synth/synth.h"
 #include "dsmloop/system/keyframe_handoff.h"
 #include "dsmloop/system/system.h"
+#include "run_system.h"
 
 namespace dsmloop {
 namespace {
@@ -87,22 +88,17 @@ class SystemHooks : public ::testing::Test {
   /// Runs the System over the sequence; `before_frame(system, i)` is called before each frame.
   static void run(bool mapping_thread, const std::function<void(System&)>& setup,
                   const std::function<void(System&, size_t)>& before_frame) {
-    auto ds = openDataset(*dataset_);
-    FrameStreamOptions fso;
-    fso.photometric = false;
-    FrameStream stream(*ds, fso);
     SystemOptions so;
     so.mapping_thread = mapping_thread;
     so.vocabulary = "none";
-    System system(stream.camera(), so);
-    setup(system);
     size_t i = 0;
-    while (auto f = stream.next()) {
-      before_frame(system, i++);
-      system.addFrame(f->index, f->t_ns, f->image, f->exposure_ms.value_or(0.0));
-    }
-    system.finish();
-    check_(system);
+    test::runSystemOver(
+        *dataset_, so, [&](System& system, const PinholeCamera&) { setup(system); },
+        [&](System& system, const StreamFrame& f) {
+          before_frame(system, i++);
+          test::addFrame(system, f);
+        },
+        [](System& system) { check_(system); });
   }
   static inline std::function<void(const System&)> check_;
 };

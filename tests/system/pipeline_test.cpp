@@ -21,6 +21,7 @@
 #include "dsmloop/io/frame_stream.h"
 #include "dsmloop/system/runner.h"
 #include "dsmloop/system/system.h"
+#include "run_system.h"
 
 namespace dsmloop {
 namespace {
@@ -74,21 +75,20 @@ synth::SynthOptions roomCircle(int frames, int64_t seed) {
 }
 
 SystemRun runSystem(const std::string& dataset, const std::function<bool(System&, const StreamFrame&)>& feed) {
-  auto ds = openDataset(dataset);
-  FrameStreamOptions fso;
-  fso.photometric = false;
-  FrameStream stream(*ds, fso);
   SystemOptions so;
   so.mapping_thread = false;
   so.vocabulary = "none";
-  System system(stream.camera(), so);
   SystemRun run;
-  while (auto f = stream.next())
-    if (feed(system, *f)) ++run.fed;
-  system.finish();
-  run.stats = system.stats();
-  for (const FrameRecord& r : system.frames())
-    if (auto T = system.framePose(r)) run.est.push_back(r.t_ns, *T);
+  test::runSystemOver(
+      dataset, so, [](System&, const PinholeCamera&) {},
+      [&](System& system, const StreamFrame& f) {
+        if (feed(system, f)) ++run.fed;
+      },
+      [&](System& system) {
+        run.stats = system.stats();
+        for (const FrameRecord& r : system.frames())
+          if (auto T = system.framePose(r)) run.est.push_back(r.t_ns, *T);
+      });
   return run;
 }
 
