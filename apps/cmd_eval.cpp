@@ -9,12 +9,14 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 
 #include "commands.h"
 #include "dsmloop/util/atomic_file.h"
 #include "dsmloop/eval/eval.h"
 #include "dsmloop/eval/plot.h"
+#include "dsmloop/eval/segments.h"
 #include "dsmloop/io/dataset.h"
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/loop/loop_io.h"
@@ -41,8 +43,52 @@ struct EvalCliArgs {
   std::string json_file;  ///< --json-file FILE
   std::string plot_out, plot_plane = "auto", loops_file;
   bool strict_stamps = false;
+  std::string tracking;   ///< --tracking FILE: the run's tracking.csv ("" : beside the estimate)
+  bool per_segment = false, silent = false;
+  SilentFailureOptions silent_options;
   EvalOptions options;
 };
+
+/// The run's per-frame log: --tracking FILE, else tracking.csv beside the estimate; "" when
+/// neither is there and `required` is false.
+std::string trackingLogPath(const EvalCliArgs& a, bool required) {
+  if (!a.tracking.empty()) return a.tracking;
+  const std::filesystem::path p = std::filesystem::path(a.est_path).parent_path() / "tracking.csv";
+  std::error_code ec;
+  if (std::filesystem::is_regular_file(p, ec)) return p.string();
+  if (required)
+    throw InputError(a.est_path, "--per-segment needs the run's tracking.csv (its segments): none beside the estimate; give --tracking FILE");
+  return "";
+}
+
+std::string perSegmentText(const PerSegmentResult& ps) {
+  size_t scored = 0;
+  for (const SegmentScore& sc : ps.segments) scored += sc.scored;
+  std::string s = fmt::format("\nAPE per map segment, each aligned on its own ({} segments, {} scored)\n", ps.segments.size(), scored);
+  s += fmt::format("{:>8} {:>7} {:>10} {:>9} {:>12}\n", "segment", "poses", "path [m]", "scale", "rmse");
+  for (const SegmentScore& sc : ps.segments)
+    s += sc.scored ? fmt::format("{:>8} {:>7} {:>10.3f} {:>9.4g} {:>12.6f}\n", sc.segment, sc.poses, sc.path_m, sc.scale, sc.ape.rmse)
+                   : fmt::format("{:>8} {:>7} {:>10.3f} {:>9} {:>12}\n", sc.segment, sc.poses, sc.path_m, "-", "not scored");
+  s += fmt::format("frame-weighted mean rmse {:.6f} over {} poses ({} in segments not scored)\n", ps.weighted_rmse, ps.poses_scored,
+                   ps.poses_unscored);
+  return s;
+}
+
+std::string silentText(const SilentFailureResult& sf, const SilentFailureOptions& o, bool with_log) {
+  std::string s = fmt::format(
+      "\nsilent failures: {} of {} frames checked{} (relative pose over {} frames; translation error above max({:g} x median "
+      "{:.6f} m, {:g} % of the path), rotation error above max({:g} x median {:.4f} deg, {:g} deg))\n",
+      sf.failures.size(), sf.checked, with_log ? "" : " (no tracking log: one segment, every pose counted as not reported lost)",
+      o.window, o.median_factor, sf.median_t, 100 * o.path_share, o.median_factor, sf.median_r_deg, o.angle_deg);
+  for (size_t k = 0; k < sf.failures.size() && k < 10; ++k) {
+    const SilentFailure& f = sf.failures[k];
+    s += fmt::format("  t {:.6f} s (from {:.6f}, segment {}): translation {:.6f} m over {:.4f} m of path, rotation {:.3f} deg\n",
+                     static_cast<double>(f.t_ns) * 1e-9, static_cast<double>(f.from_t_ns) * 1e-9, f.segment, f.t_err, f.path_m,
+                     f.r_err_deg);
+  }
+  if (sf.failures.size() > 10) s += fmt::format("  ... {} more (--json FILE lists up to 100)\n", sf.failures.size() - 10);
+  return s;
+}
 
 nlohmann::json statsJson(const MetricResult& m) {
   nlohmann::json j;
@@ -198,6 +244,8 @@ void resolveArgs(EvalCliArgs& a) {
     a.options.delta_unit = u;
   }
   if (a.camera != 0 && a.camera != 1) throw InputError(fmt::format("--camera {}: expected 0 or 1", a.camera));
+  if (!a.tracking.empty() && !a.per_segment && !a.silent) throw InputError("eval: --tracking is read by --per-segment and --silent: give one of them");
+  a.silent_options.check();
   if (!a.loops_file.empty() && a.plot_out.empty()) throw InputError("eval: --loops draws on the top view: it needs --plot FILE");
   if (!a.plot_out.empty()) {
     const std::string e = lowerExtension(a.plot_out);
@@ -258,6 +306,21 @@ int runEval(EvalCliArgs a) {
   }
   if (a.metric != "rpe") out += "\n" + statsText(r.ape);
   if (a.metric != "ape") out += "\n" + statsText(r.rpe);
+  std::optional<PerSegmentResult> per_segment;
+  std::optional<SilentFailureResult> silent;
+  if (a.per_segment || a.silent) {
+    const std::string log_path = trackingLogPath(a, a.per_segment);
+    const std::vector<TrackedFrame> log = log_path.empty() ? std::vector<TrackedFrame>{} : readTrackingLog(log_path);
+    if (!log_path.empty()) out += "tracking log: " + log_path + "\n";
+    if (a.per_segment) {
+      per_segment = evaluatePerSegment(ref, est, segmentsOfPoses(est, log, options.max_diff_s), options);
+      out += perSegmentText(*per_segment);
+    }
+    if (a.silent) {
+      silent = countSilentFailures(ref, est, log, options, a.silent_options);
+      out += silentText(*silent, a.silent_options, !log.empty());
+    }
+  }
   // with --json alone stdout carries only the JSON object: the report goes to stderr
   std::fputs(out.c_str(), a.json_stdout ? stderr : stdout);
   std::fflush(a.json_stdout ? stderr : stdout);
@@ -276,6 +339,8 @@ int runEval(EvalCliArgs a) {
                       {"degenerate", r.alignment.degenerate}};
     if (a.metric != "rpe") j["ape"] = statsJson(r.ape);
     if (a.metric != "ape") j["rpe"] = statsJson(r.rpe);
+    if (per_segment) j["per_segment"] = perSegmentJson(*per_segment);
+    if (silent) j["silent_failures"] = silentFailuresJson(*silent, a.silent_options);
     writeText(a.json_out, j.dump(2) + "\n");
   }
   if (!a.aligned_out.empty()) writeTrajectory(a.aligned_out, r.est_aligned, TrajectoryFormat::Tum);
@@ -294,6 +359,10 @@ int runEval(EvalCliArgs a) {
       j["rpe"]["delta"] = options.delta;
       j["rpe"]["delta_unit"] = options.delta_unit == "f" ? "frames" : options.delta_unit;
     }
+    if (per_segment)
+      j["per_segment"] = {{"weighted_rmse", per_segment->weighted_rmse}, {"segments", per_segment->segments.size()},
+                          {"poses_scored", per_segment->poses_scored}};
+    if (silent) j["silent_failures"] = {{"failures", silent->failures.size()}, {"checked", silent->checked}};
     std::fputs((j.dump() + "\n").c_str(), stdout);
     std::fflush(stdout);
   }
@@ -346,6 +415,15 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
   cmd->add_flag("--all-pairs", args->options.all_pairs, "RPE: use all pairs, not only consecutive ones");
   cmd->add_flag("--strict-stamps", args->strict_stamps,
                 "refuse files with repeated timestamps (by default they are accepted with a warning, as evo does)");
+  cmd->add_flag("--per-segment", args->per_segment,
+                "also align each map segment of a dsmloop run on its own (segments from its tracking.csv) and report "
+                "each segment's APE and their frame-weighted mean");
+  cmd->add_flag("--silent", args->silent,
+                "count silent failures: poses wrong over the last --silent-window frames while tracking reported no "
+                "loss (rule: docs/run.md, \"Evaluating a run\"); uses the run's tracking.csv when there is one");
+  cmd->add_option("--silent-window", args->silent_options.window, "with --silent: frames back the relative pose is measured over")
+      ->capture_default_str();
+  cmd->add_option("--tracking", args->tracking, "the run's tracking.csv (default: the one beside the estimate)");
   cmd->add_option("--config", args->config, "YAML file with eval options (its values override the flags)");
   CLI::Option* json = cmd->add_option("--json", args->json_out,
                                       "without a value: print only the JSON object {ape, rpe} on stdout (the "

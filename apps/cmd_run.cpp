@@ -154,6 +154,12 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
         std::printf("never localised in the map (%d keyframes): the trajectory is in a frame of its own\n", s.map_keyframes);
     }
     if (s.has_ape) std::printf("APE (Sim3-aligned) against the dataset's ground truth: rmse %.4f m over %zu poses\n", s.ape_rmse, s.ape_n);
+    if (s.has_ape && s.segments_scored > 1)
+      std::printf("APE per map segment (each aligned on its own): %.4f m, frame-weighted over %d segments\n", s.ape_per_segment,
+                  s.segments_scored);
+    if (s.has_ape && s.silent_checked > 0)
+      std::printf("silent failures against the ground truth: %zu of %zu frames (a pose wrong over 10 frames, no loss reported)\n",
+                  s.silent_failures, s.silent_checked);
     std::printf("results in %s\n", s.out_dir.c_str());
     if (live) {
       spdlog::info("view: {} scenes published, {} snapshots dropped (one on its way)", live->published(), live->dropped());

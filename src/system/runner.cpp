@@ -8,6 +8,7 @@
 
 #include <oneapi/tbb/global_control.h>
 
+#include <algorithm>
 #include <chrono>
 #include <optional>
 #include <cstdio>
@@ -17,6 +18,7 @@
 #include <thread>
 
 #include "dsmloop/eval/eval.h"
+#include "dsmloop/eval/segments.h"
 #include "dsmloop/io/frame_stream.h"
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/util/interrupt.h"
@@ -47,22 +49,27 @@ void writePly(const std::string& path, const Map& map, const PinholeCamera& cam)
 }
 
 /// One line per processed frame in play order: how it was tracked (docs/run.md, "tracking.csv").
-void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& frames) {
+/// The segment column: the map segment of the frame's reference keyframe at the end of the run
+/// (segments joined by a loop have one id), empty for a frame without a pose.
+void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& frames, const Map& map) {
   AtomicFile file(path);
   std::ostream& out = file.stream();
-  out << "# frame,timestamp_s,tracked,keyframe,ref_keyframe,rmse,inlier_ratio,visible_ratio,flow_t_px,flow_rt_px,rel_gain_a,hypothesis,explained\n";
+  out << "# frame,timestamp_s,tracked,keyframe,ref_keyframe,rmse,inlier_ratio,visible_ratio,flow_t_px,flow_rt_px,rel_gain_a,hypothesis,explained,"
+         "segment\n";
   char buf[128];
   for (const FrameRecord& r : frames) {
+    const bool has_segment = r.tracked && r.ref_kf >= 0 && static_cast<size_t>(r.ref_kf) < map.size();
+    const std::string segment = has_segment ? std::to_string(map.keyframe(static_cast<size_t>(r.ref_kf)).segment) : std::string();
     std::snprintf(buf, sizeof buf, "%.9f", nsToSec(r.t_ns));
     out << r.index << ',' << buf << ',' << (r.tracked ? 1 : 0) << ',' << (r.keyframe ? 1 : 0) << ',' << r.ref_kf << ',';
     if (r.tracked && r.hypothesis) {
       std::snprintf(buf, sizeof buf, "%.3f,%.3f,%.3f,%.2f,%.2f,%.4f,", r.rmse, r.inlier_ratio, r.visible_ratio, r.flow_t, r.flow_rt, r.a);
       char tail[32];
-      std::snprintf(tail, sizeof tail, ",%.3f", r.explained);
-      out << buf << toString(*r.hypothesis) << tail << '\n';
+      std::snprintf(tail, sizeof tail, ",%.3f,", r.explained);
+      out << buf << toString(*r.hypothesis) << tail << segment << '\n';
     } else {
       // Frames of the initialisation (tracked from its two keyframes) and frames without a pose.
-      out << ",,,,,," << (r.tracked ? "initialisation" : "none") << ",\n";
+      out << ",,,,,," << (r.tracked ? "initialisation" : "none") << ",," << segment << '\n';
     }
   }
   file.commit();
@@ -202,7 +209,7 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   // The map's points through the camera the map was built with (focal lengths as refined).
   const PinholeCamera used = system.camera();
   writePly(out_dir + "/map.ply", system.map(), used);
-  writeTrackingCsv(out_dir + "/tracking.csv", system.frames());
+  writeTrackingCsv(out_dir + "/tracking.csv", system.frames(), system.map());
   const LoopCloser* loops = system.loopCloser();
   if (loops) writeLoopsCsv(out_dir + "/loops.csv", loops->records());
 
@@ -258,6 +265,17 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   j["keyframes"] = sum.keyframes;
   j["points"] = sum.points;
   j["lost"] = sum.lost;
+  {
+    // Map segments the posed frames are in at the end (a loss starts one; a loop between two joins
+    // them): more than one means the trajectory is in several frames and scales
+    // (`dsmloop eval --per-segment` scores each on its own).
+    std::vector<int> segs;
+    for (const FrameRecord& r : system.frames())
+      if (r.tracked && r.ref_kf >= 0 && static_cast<size_t>(r.ref_kf) < system.map().size())
+        segs.push_back(system.map().keyframe(static_cast<size_t>(r.ref_kf)).segment);
+    std::sort(segs.begin(), segs.end());
+    j["segments"] = std::unique(segs.begin(), segs.end()) - segs.begin();
+  }
   j["initialisations"] = system.stats().initialisations;
   j["initialisation_attempts"] = system.stats().init_attempts;
   j["initialised_at_end"] = sum.initialised;
@@ -361,6 +379,32 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
       j["ape_sim3"] = {{"rmse", er.ape.stats.rmse}, {"n", er.ape.stats.count}, {"scale", er.alignment.S_ref_est.scale()}};
     } catch (const std::exception& e) {
       spdlog::warn("evaluation against the dataset's ground truth failed: {}", e.what());
+    }
+    if (traj.size() >= 10) try {
+      EvalOptions eo;
+      eo.align = true;
+      eo.correct_scale = true;
+      // Per segment and silent failures (eval/segments.h); the same log as tracking.csv: play order, poses and segments.
+      std::vector<TrackedFrame> log;
+      for (const FrameRecord& r : system.frames()) {
+        TrackedFrame f;
+        f.t_ns = r.t_ns;
+        f.posed = system.framePose(r).has_value();
+        if (f.posed) f.segment = system.map().keyframe(static_cast<size_t>(r.ref_kf)).segment;
+        log.push_back(f);
+      }
+      const PerSegmentResult ps = evaluatePerSegment(*gt, traj, segmentsOfPoses(traj, log, eo.max_diff_s), eo);
+      sum.ape_per_segment = ps.weighted_rmse;
+      sum.segments_scored = static_cast<int>(std::count_if(ps.segments.begin(), ps.segments.end(), [](const SegmentScore& c) { return c.scored; }));
+      j["ape_per_segment"] = perSegmentJson(ps);
+      {
+        const SilentFailureResult sf = countSilentFailures(*gt, traj, log, eo);
+        sum.silent_checked = sf.checked;
+        sum.silent_failures = sf.failures.size();
+        j["silent_failures"] = silentFailuresJson(sf);
+      }
+    } catch (const std::exception& e) {
+      spdlog::warn("per-segment evaluation against the dataset's ground truth failed: {}", e.what());
     }
   }
   writeFileAtomic(out_dir + "/run.json", j.dump(2) + "\n");

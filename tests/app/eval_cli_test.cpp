@@ -393,4 +393,63 @@ TEST_F(EvalCli, AgreesWithEvoOnItsTestData) {
   EXPECT_NEAR(nlohmann::json::parse(g)["ape"]["rmse"].get<double>(), 0.08384138804295288, 1e-10);
 }
 
+TEST_F(EvalCli, PerSegmentAndSilentFailuresFromTheRunsTrackingLog) {
+  // 40 frames: 0-19 in segment 0 (the reference shrunk by 2), 20-21 reported lost, 22-39 in
+  // segment 1 (shifted by 5 m and scaled by 3: another map); frame 30 is 1 m off.
+  std::string ref, est, log =
+      "# frame,timestamp_s,tracked,keyframe,ref_keyframe,rmse,inlier_ratio,visible_ratio,flow_t_px,flow_rt_px,rel_gain_a,"
+      "hypothesis,explained,segment\n";
+  for (int i = 0; i < 40; ++i) {
+    const double x = 0.1 * i, y = 0.02 * i * i, z = std::sin(0.3 * i);
+    ref += fmt(i, x, y, z);
+    char row[200];
+    if (i == 20 || i == 21) {
+      std::snprintf(row, sizeof row, "%d,%d.0,0,0,-1,,,,,,,none,,\n", i, i);
+    } else if (i < 20) {
+      est += fmt(i, 0.5 * x, 0.5 * y, 0.5 * z);
+      std::snprintf(row, sizeof row, "%d,%d.0,1,0,0,2,0.9,0.9,3,2,0.01,constant_velocity,0.9,0\n", i, i);
+    } else {
+      est += fmt(i, 3 * x + 5 + (i == 30 ? 3.0 : 0.0), 3 * y, 3 * z);
+      std::snprintf(row, sizeof row, "%d,%d.0,1,0,1,2,0.9,0.9,3,2,0.01,constant_velocity,0.9,1\n", i, i);
+    }
+    log += row;
+  }
+  const std::string rp = write("ref.txt", ref), ep = write("est.txt", est);
+  write("tracking.csv", log);  // beside the estimate: found without --tracking
+  const std::string jf = (dir_ / "e.json").string();
+  const RunResult r = run("eval " + rp + " " + ep + " -as --per-segment --silent --silent-window 5 --json-file " + jf);
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("APE per map segment, each aligned on its own (2 segments, 2 scored)"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("silent failures: 2 of 36 frames checked"), std::string::npos) << r.out;
+  const nlohmann::json j = readJson(jf);
+  ASSERT_EQ(j["per_segment"]["segments"].size(), 2u);
+  EXPECT_NEAR(j["per_segment"]["segments"][0]["rmse"].get<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(j["per_segment"]["segments"][0]["scale"].get<double>(), 2.0, 1e-9);
+  EXPECT_EQ(j["per_segment"]["segments"][1]["poses"], 18);
+  EXPECT_EQ(j["silent_failures"]["failures"], 2);
+  EXPECT_DOUBLE_EQ(j["silent_failures"]["frames"][0]["t_s"].get<double>(), 30.0);
+  EXPECT_DOUBLE_EQ(j["silent_failures"]["frames"][1]["t_s"].get<double>(), 35.0);
+  // The one Sim(3) over both segments is far worse than either segment.
+  EXPECT_GT(j["ape"]["rmse"].get<double>(), 10 * j["per_segment"]["weighted_rmse"].get<double>());
+
+  // Without a log beside it: --per-segment says what it needs, --silent counts on one segment.
+  fs::create_directories(dir_ / "other");
+  const std::string ep2 = (dir_ / "other" / "est.txt").string();
+  fs::copy_file(ep, ep2);
+  const RunResult miss = run("eval " + rp + " " + ep2 + " -as --per-segment");
+  EXPECT_EQ(miss.code, 2) << miss.out;
+  EXPECT_NE(miss.out.find("--per-segment needs the run's tracking.csv"), std::string::npos) << miss.out;
+  const RunResult one = run("eval " + rp + " " + ep2 + " -as --silent");
+  EXPECT_EQ(one.code, 0) << one.out;
+  EXPECT_NE(one.out.find("no tracking log: one segment"), std::string::npos) << one.out;
+  // --tracking alone, a log of another run, a bad window: one line, exit 2.
+  for (const std::string& bad : {std::string(" --tracking ") + (dir_ / "tracking.csv").string(),
+                                 " --silent --tracking " + write("short.csv", log.substr(0, log.find("\n20,"))),
+                                 std::string(" --silent --silent-window 0")}) {
+    const RunResult b = run("eval " + rp + " " + ep + " -as" + bad);
+    EXPECT_EQ(b.code, 2) << bad << "\n" << b.out;
+    EXPECT_EQ(std::count(b.out.begin(), b.out.end(), '\n'), 1) << bad << "\n" << b.out;
+  }
+}
+
 }  // namespace

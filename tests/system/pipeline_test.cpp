@@ -144,6 +144,14 @@ TEST_F(Pipeline, SyntheticRoomApeUnderOnePercentOfPath) {
   for (const char* key : {"\"frames\"", "\"frames_tracked\"", "\"keyframes\"", "\"points\"", "\"lost\"", "\"wall_s\"",
                           "\"fps\"", "\"stages\"", "\"peak_memory_mib\"", "\"config\""})
     EXPECT_NE(run_json.find(key), std::string::npos) << key;
+  // One map segment; the rendered ground truth checks every frame: none wrong without a reported loss.
+  const nlohmann::json rj = nlohmann::json::parse(run_json);
+  EXPECT_EQ(rj.at("segments").get<int>(), 1);
+  EXPECT_EQ(rj.at("ape_per_segment").at("segments").size(), 1u);
+  EXPECT_NEAR(rj.at("ape_per_segment").at("weighted_rmse").get<double>(), ape, 1e-9);
+  EXPECT_EQ(s.silent_checked + 1, s.frames_tracked);
+  EXPECT_EQ(s.silent_failures, 0u) << rj.at("silent_failures").dump();
+  EXPECT_EQ(rj.at("silent_failures").at("failures").get<size_t>(), s.silent_failures);
   // tracking.csv: a header, then one line per frame in play order; the tracked ones and the
   // keyframes made by tracking (all but the initialisation's two) as run.json counts them.
   std::istringstream csv(readFile(out + "/tracking.csv"));
@@ -156,8 +164,10 @@ TEST_F(Pipeline, SyntheticRoomApeUnderOnePercentOfPath) {
     std::stringstream ls(line);
     for (std::string tok; std::getline(ls, tok, ',');) f.push_back(tok);
     if (!line.empty() && line.back() == ',') f.push_back("");  // an empty last field
-    ASSERT_EQ(f.size(), 13u) << line;
+    ASSERT_EQ(f.size(), 14u) << line;
     EXPECT_EQ(std::stoul(f[0]), rows) << "rows in play order";
+    // The map segment: one for a run without a loss; none for a frame without a pose.
+    EXPECT_EQ(f[13], f[2] == "1" ? "0" : "") << line;
     tracked += f[2] == "1";
     keyframes += f[3] == "1";
     if (f[2] == "1" && f[11] != "initialisation") {

@@ -58,6 +58,9 @@ struct RunSummary {
   bool has_ape = false;
   double ape_rmse = 0;   ///< against the dataset's ground truth (Sim(3) aligned), when it has one
   size_t ape_n = 0;
+  double ape_per_segment = 0;  ///< frame-weighted mean of the segments' own APEs (eval/segments.h)
+  int segments_scored = 0;
+  size_t silent_checked = 0, silent_failures = 0;  ///< frames checked, frames wrong without a reported loss
   std::string out_dir;
   // With a loaded map (RunConfig::load_map): the keyframes loaded, whether and when the session was
   // first placed in the map (frames given by then, the newest one's index, wall seconds from the
