@@ -420,7 +420,7 @@ const bool registered = registerCommand("eval", [](CLI::App& root, int& exit_cod
                 "each segment's APE and their frame-weighted mean");
   cmd->add_flag("--silent", args->silent,
                 "count silent failures: poses wrong over the last --silent-window frames while tracking reported no "
-                "loss (rule: docs/run.md, \"Evaluating a run\"); uses the run's tracking.csv when there is one");
+                "loss (rule: docs/eval.md, \"Evaluating a run that lost tracking\"); uses the run's tracking.csv when there is one");
   cmd->add_option("--silent-window", args->silent_options.window, "with --silent: frames back the relative pose is measured over")
       ->capture_default_str();
   cmd->add_option("--tracking", args->tracking, "the run's tracking.csv (default: the one beside the estimate)");

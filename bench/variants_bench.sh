@@ -11,7 +11,9 @@
 # skipped with a note when ../shared/data is absent; DSMLOOP_DATA overrides the folder) and
 # rendered ones, 400 frames each: room circle seeds 1-3, room figure8 and excursion (revisits),
 # corridor laps seeds 1-2. Runs use seeds 1..RUNS. APE: RMSE after Sim(3) alignment over all
-# frames and over the keyframes (`dsmloop eval --align sim3`, evo_ape -as). The EuRoC-driven
+# frames and over the keyframes (`dsmloop eval --align sim3`, evo_ape -as); silent failures
+# (frames wrong over 10 frames without a reported loss, `dsmloop eval --silent`) and map segments
+# from run.json. The EuRoC-driven
 # breadth renders are ../shared/tools/breadth_euroc_room.sh OUT -- ARGS.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -48,7 +50,7 @@ run_one() {  # name dataset gt extra-args...
       o="$OUT/$(printf '%s' "$name" | tr -c 'A-Za-z0-9_.-' '_')_${vname}_run$r"
       rm -rf "$o"
       if ! "$BIN" run "$ds" --out "$o" --no-progress "${cfg[@]}" "${va[@]}" --seed "$r" "$@" > "$o.log" 2>&1; then
-        printf '%s\t%s\t%s\tFAILED\t-\t-\t-\t-\t-\n' "$name" "$vname" "$r" >> "$ROWS"; continue
+        printf '%s\t%s\t%s\tFAILED\t-\t-\t-\t-\t-\t-\t-\n' "$name" "$vname" "$r" >> "$ROWS"; continue
       fi
       local a k
       a=$(ape "$gt" "$o/trajectory.txt")
@@ -56,7 +58,9 @@ run_one() {  # name dataset gt extra-args...
       /usr/bin/python3 - "$o/run.json" "$name" "$vname" "$r" "$a" "$k" >> "$ROWS" <<'PY'
 import json, sys
 j = json.load(open(sys.argv[1]))
-print("\t".join(sys.argv[2:7] + ["%d/%d" % (j["frames_tracked"], j["frames"]), str(j["keyframes"]), str(j["lost"]), "%.1f" % j["fps"]]))
+sf = j.get("silent_failures")  # frames wrong without a reported loss (docs/eval.md), with ground truth
+print("\t".join(sys.argv[2:7] + ["%d/%d" % (j["frames_tracked"], j["frames"]), str(j["keyframes"]), str(j["lost"]), "%.1f" % j["fps"],
+                                 "%d/%d" % (sf["failures"], sf["checked"]) if sf else "-", str(j.get("segments", "-"))]))
 PY
     done
   done
@@ -85,8 +89,8 @@ done
 /usr/bin/python3 - "$ROWS" > "$OUT/table.md" <<'PY'
 import sys, statistics as st
 rows = [l.rstrip("\n").split("\t") for l in open(sys.argv[1]) if l.strip()]
-print("| sequence | variant | run | APE all frames [m] | APE keyframes [m] | tracked | keyframes | lost | frames/s |")
-print("|---|---|---|---|---|---|---|---|---|")
+print("| sequence | variant | run | APE all frames [m] | APE keyframes [m] | tracked | keyframes | lost | frames/s | silent failures | segments |")
+print("|---|---|---|---|---|---|---|---|---|---|---|")
 for r in rows: print("| " + " | ".join(r) + " |")
 print()
 variants = list(dict.fromkeys(r[1] for r in rows))

@@ -2,6 +2,7 @@
 // --est trajectory.txt --align sim3` computes it), eval.json per run, and the report files.
 #include <fmt/format.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -11,6 +12,7 @@
 #include "dsmloop/bench/suite.h"
 #include "dsmloop/eval/eval.h"
 #include "dsmloop/eval/plot.h"
+#include "dsmloop/eval/segments.h"
 #include "dsmloop/io/dataset.h"
 #include "dsmloop/util/atomic_file.h"
 #include "dsmloop/util/error.h"
@@ -72,6 +74,29 @@ void addApe(RunRecord& r, const Trajectory* gt, const std::string& gt_error) {
     r.ape = evaluateTrajectory(*gt, r.trajectory).ape.stats.rmse;
   } catch (const std::exception& e) {
     r.ok = false, r.reason = std::string("evaluation failed: ") + e.what();
+    return;
+  }
+  // Silent failures and the per-segment APE, from the run's tracking.csv when it has one (a
+  // dsmloop run; another system's trajectory is one segment with no loss reported).
+  try {
+    TrajectoryReadOptions ro;
+    ro.allow_duplicate_timestamps = true;
+    const Trajectory est = readTrajectory(r.trajectory, TrajectoryFormat::Auto, ro);
+    EvalOptions o;
+    o.align = o.correct_scale = true;
+    const fs::path log_path = fs::path(r.trajectory).parent_path() / "tracking.csv";
+    std::error_code ec;
+    const std::vector<TrackedFrame> log = fs::is_regular_file(log_path, ec) ? readTrackingLog(log_path.string()) : std::vector<TrackedFrame>{};
+    const SilentFailureResult sf = countSilentFailures(*gt, est, log, o);
+    r.silent = static_cast<long>(sf.failures.size());
+    r.silent_checked = static_cast<long>(sf.checked);
+    if (!log.empty()) {
+      const PerSegmentResult ps = evaluatePerSegment(*gt, est, segmentsOfPoses(est, log, o.max_diff_s), o);
+      r.ape_per_segment = ps.weighted_rmse;
+      r.segments = static_cast<long>(ps.segments.size());
+    }
+  } catch (const std::exception&) {
+    // too few poses, or a log of another run: the APE stands, these stay unknown
   }
 }
 
@@ -80,7 +105,9 @@ void writeEvalJson(const std::string& run_dir, const RunRecord& r, const RunOutp
   nlohmann::json j = {{"ok", r.ok},           {"reason", r.reason},          {"ape_sim3_rmse", r.ok ? nlohmann::json(r.ape) : nlohmann::json(nullptr)},
                       {"frames", known(o.frames)}, {"frames_tracked", known(o.tracked)}, {"keyframes", known(o.keyframes)},
                       {"lost", known(o.lost)},    {"loops", o.loops},            {"fps", o.fps >= 0 ? nlohmann::json(o.fps) : nlohmann::json(nullptr)},
-                      {"wall_s", o.status.wall_s}};
+                      {"wall_s", o.status.wall_s},
+                      {"silent_failures", known(r.silent)}, {"silent_checked", known(r.silent_checked)}, {"segments", known(r.segments)},
+                      {"ape_per_segment", std::isfinite(r.ape_per_segment) ? nlohmann::json(r.ape_per_segment) : nlohmann::json(nullptr)}};
   writeFileAtomic((fs::path(run_dir) / "eval.json").string(), j.dump(2) + "\n");
 }
 

@@ -44,6 +44,11 @@ ReportCell makeCell(const std::vector<RunRecord>& runs, const std::vector<size_t
     }
     ok.emplace_back(runs[i].ape, i);
     loop_sum += static_cast<double>(runs[i].loops);
+    if (runs[i].silent >= 0) {
+      ++c.silent_counted;
+      c.silent += runs[i].silent;
+      c.silent_runs += runs[i].silent > 0;
+    }
   }
   std::sort(ok.begin(), ok.end());
   for (const auto& [ape, i] : ok) c.apes.push_back(ape);
@@ -68,6 +73,9 @@ void makeMeanRow(BenchReport& r) {
     for (size_t k = 0; k < m; ++k) {
       r.mean.cells[k].runs += row.cells[k].runs;
       r.mean.cells[k].failures += row.cells[k].failures;
+      r.mean.cells[k].silent += row.cells[k].silent;
+      r.mean.cells[k].silent_runs += row.cells[k].silent_runs;
+      r.mean.cells[k].silent_counted += row.cells[k].silent_counted;
       if (complete) sums[k] += row.cells[k].median;
       if (row.cells[k].has_loops) loop_sums[k] += row.cells[k].loops_mean, ++loop_rows[k];
     }
@@ -117,6 +125,7 @@ nlohmann::json cellJson(const ReportCell& c) {
   j["median_ape"] = c.has_median ? nlohmann::json(c.median) : nlohmann::json(nullptr);
   if (c.has_improvement) j["improvement_pct"] = c.improvement_pct;
   if (c.has_loops) j["loops_mean"] = c.loops_mean;
+  if (c.silent_counted) j["silent_failures"] = {{"frames", c.silent}, {"runs_with_any", c.silent_runs}, {"runs_counted", c.silent_counted}};
   return j;
 }
 
@@ -181,6 +190,22 @@ std::vector<std::vector<std::string>> summaryTable(const BenchReport& r) {
   return t;
 }
 
+std::vector<std::vector<std::string>> silentTable(const BenchReport& r) {
+  std::vector<std::vector<std::string>> t = {{"sequence", "camera"}};
+  for (const MethodInfo& m : r.methods) t[0].push_back(m.name);
+  const bool any = std::any_of(r.runs.begin(), r.runs.end(), [](const RunRecord& x) { return x.ok && x.silent >= 0; });
+  if (!any) return t;
+  const auto line = [&](const ReportRow& row, const std::string& label) {
+    std::vector<std::string> v = {label, row.camera};
+    for (const ReportCell& c : row.cells)
+      v.push_back(c.silent_counted ? fmt::format("{} ({}/{})", c.silent, c.silent_runs, c.silent_counted) : "–");
+    t.push_back(v);
+  };
+  for (const ReportRow& row : r.rows) line(row, row.seq);
+  line(r.mean, "total");
+  return t;
+}
+
 std::vector<std::vector<std::string>> failureTable(const BenchReport& r) {
   std::vector<std::vector<std::string>> t = {{"method", "sequence", "camera", "direction", "run", "reason"}};
   for (const RunRecord& x : r.runs)
@@ -196,6 +221,12 @@ std::string reportMarkdown(const BenchReport& r) {
     for (size_t i = 1; i < t.size(); ++i) s += markdownLine(t[i]);
   };
   table(summaryTable(r));
+  const auto silent = silentTable(r);
+  if (silent.size() > 1) {
+    s += "\n## Silent failures\n\nFrames with a pose wrong over the 10 frames before it while tracking reported no loss "
+         "(docs/eval.md): frames (runs with any / successful runs counted).\n\n";
+    table(silent);
+  }
   const auto failed = failureTable(r);
   if (failed.size() > 1) {
     s += fmt::format("\n## Failed runs ({} of {})\n\n", failed.size() - 1, r.runs.size());
@@ -245,7 +276,9 @@ std::string reportJson(const BenchReport& r) {
     j["runs"].push_back({{"method", x.method}, {"seq", x.seq}, {"camera", x.camera}, {"dir", x.dir}, {"run", x.run},
                          {"ok", x.ok}, {"reason", x.reason}, {"ape", finiteOrNull(x.ape)}, {"frames", knownOrNull(x.frames)},
                          {"tracked", knownOrNull(x.tracked)}, {"keyframes", knownOrNull(x.keyframes)}, {"loops", x.loops},
-                         {"fps", finiteOrNull(x.fps)}, {"wall_s", finiteOrNull(x.wall_s)}});
+                         {"fps", finiteOrNull(x.fps)}, {"wall_s", finiteOrNull(x.wall_s)}, {"silent_failures", knownOrNull(x.silent)},
+                         {"silent_checked", knownOrNull(x.silent_checked)}, {"segments", knownOrNull(x.segments)},
+                         {"ape_per_segment", finiteOrNull(x.ape_per_segment)}});
   return j.dump(2) + "\n";
 }
 

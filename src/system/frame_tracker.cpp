@@ -183,49 +183,113 @@ bool FrameTracker::bootstrap(const InitResult& init) {
   tracker_ = mapper_.makeTracker(kf1);
   ref_ptr_ = &kf1;
   first_rmse_ = 0;
-  // Frames between the two keyframes: track them against the new reference, from the newest
-  // back, each starting from the interpolated pose and from its newer neighbour's result.
-  const SE3 T_ref_world = kf1.T_world_cam.inverse();
-  std::optional<SE3> T_ref_next;  // pose (ref <- cam) of the newer neighbour, when tracked
-  for (size_t i = pending_.size(); i-- > 0;) {
-    const Pending& p = pending_[i];
-    FrameRecord* rec = recordOf(p.index);
+  // Frames between the two keyframes: each is tracked against both, against the first from the
+  // oldest on and against the second from the newest back, each from the pose interpolated
+  // between the keyframes and from its neighbour's result continued at constant velocity. The
+  // better fit is kept if it is plausible: RMSE within tracker_max_rmse_growth of the best fit
+  // among these frames, and at least tracker_min_explained of the points in view explained. A
+  // frame that fits neither gets no pose rather than a wrong one (on a fast turn such frames were
+  // 23 degrees and 1.6 m off, tracked against the second keyframe alone and accepted).
+  const size_t n_between = pending_.size() >= 2 ? pending_.size() - 2 : 0;
+  std::vector<TrackResult> fit_first(n_between), fit_second(n_between);
+  if (n_between > 0) {
+    std::vector<ImagePyramid> pyrs;
+    for (size_t k = 0; k < n_between; ++k) pyrs.emplace_back(pending_[k + 1].image, options_.tracker.levels);
+    const std::unique_ptr<Tracker> first_tracker = mapper_.makeTracker(kf0);
+    // One pass: frames in `order`, tracked by `tr` against keyframe `kf`; starts: the interpolated
+    // pose and the previous frame's fit continued by its motion (T_cur_ref of the keyframe itself:
+    // identity).
+    auto pass = [&](Tracker& tr, const Keyframe& kf, bool forwards, std::vector<TrackResult>& out) {
+      const SE3 T_kf_world = kf.T_world_cam.inverse();
+      SE3 last, before_last;  // T_cur_ref of the previous two frames in this pass (the keyframe first)
+      bool have_last = true, have_before = false;
+      for (size_t step = 0; step < n_between; ++step) {
+        const size_t k = forwards ? step : n_between - 1 - step;
+        const double u = static_cast<double>(k + 1) / static_cast<double>(pending_.size() - 1);
+        const SE3 T_world_guess = SE3::interpolate(kf0.T_world_cam, kf1.T_world_cam, u);
+        std::vector<SE3> starts{(T_kf_world * T_world_guess).inverse()};
+        if (have_last) starts.push_back(have_before ? last * before_last.inverse() * last : last);
+        TrackResult best;
+        best.rmse = 1e9;
+        for (const SE3& st : starts) {
+          const TrackResult r = tr.track(pyrs[k], st, 0.0, 0.0);
+          if (r.ok && r.rmse < best.rmse) best = r;
+        }
+        out[k] = best;
+        if (best.ok) {
+          before_last = last;
+          have_before = have_last;
+          last = best.T_cur_ref;
+          have_last = true;
+        } else {
+          have_last = have_before = false;
+        }
+      }
+    };
+    pass(*first_tracker, kf0, true, fit_first);
+    pass(*tracker_, kf1, false, fit_second);
+    // A frame that fitted one keyframe only is tried against the other from that fit (a fast
+    // turn defeats the interpolated and the chained starts of one pass, rarely of both).
+    const SE3 T_kf1_kf0 = kf1.T_world_cam.inverse() * kf0.T_world_cam;
+    for (size_t k = 0; k < n_between; ++k) {
+      if (fit_second[k].ok && !fit_first[k].ok) fit_first[k] = first_tracker->track(pyrs[k], fit_second[k].T_cur_ref * T_kf1_kf0, 0.0, 0.0);
+      if (fit_first[k].ok && !fit_second[k].ok) fit_second[k] = tracker_->track(pyrs[k], fit_first[k].T_cur_ref * T_kf1_kf0.inverse(), 0.0, 0.0);
+    }
+  }
+  double best_rmse = 1e9;
+  for (size_t k = 0; k < n_between; ++k)
+    for (const TrackResult* r : {&fit_first[k], &fit_second[k]})
+      if (r->ok) best_rmse = std::min(best_rmse, r->rmse);
+  const double max_rmse = std::max(options_.tracker_max_rmse_growth, 1.0) * std::max(best_rmse, 3.0);
+  int refused = 0;
+  for (size_t i = 0; i < pending_.size(); ++i) {
+    FrameRecord* rec = recordOf(pending_[i].index);
     if (!rec) continue;
     if (i == 0 || i + 1 == pending_.size()) {
       rec->tracked = true;
       rec->ref_kf = i == 0 ? kf0.id : kf1.id;
       rec->T_ref_cam = SE3();
-      if (i + 1 == pending_.size()) T_ref_next = SE3();
       continue;
     }
-    const double u = static_cast<double>(i) / static_cast<double>(pending_.size() - 1);
-    const SE3 T_world_guess = SE3::interpolate(kf0.T_world_cam, kf1.T_world_cam, u);
-    const ImagePyramid pyr(p.image, options_.tracker.levels);
-    TrackResult best = tracker_->track(pyr, T_ref_world * T_world_guess, 0.0, 0.0);
-    if (T_ref_next) {
-      const TrackResult chained = tracker_->track(pyr, T_ref_next->inverse(), 0.0, 0.0);
-      if (chained.ok && (!best.ok || chained.rmse < best.rmse)) best = chained;
+    const TrackResult& a = fit_first[i - 1];
+    const TrackResult& b = fit_second[i - 1];
+    auto fits = [&](const TrackResult& r) { return r.ok && r.rmse <= max_rmse && explainedShare(r) >= options_.tracker_min_explained; };
+    // Both plausible: the nearer keyframe's (the smaller motion; RMSEs against two point sets
+    // do not compare).
+    const bool use_first = fits(a) && (!fits(b) || 2 * i <= pending_.size() - 1);
+    const TrackResult& best = use_first ? a : b;
+    const bool plausible = fits(best);
+    spdlog::debug("frame {} between the initial keyframes: against the first rmse {:.2f} explained {:.2f}, the second {:.2f} {:.2f} (max rmse {:.2f}): {}",
+                  pending_[i].index, a.rmse, explainedShare(a), b.rmse, explainedShare(b), max_rmse, plausible ? (use_first ? "first" : "second") : "no pose");
+    if (!plausible) {
+      ++refused;
+      continue;
     }
-    if (best.ok) {
-      rec->tracked = true;
-      rec->ref_kf = kf1.id;
-      rec->T_ref_cam = best.T_cur_ref.inverse();
-      T_ref_next = rec->T_ref_cam;
-    } else {
-      spdlog::debug("frame {} between the initial keyframes could not be tracked", p.index);
-    }
+    rec->tracked = true;
+    rec->ref_kf = use_first ? kf0.id : kf1.id;
+    rec->T_ref_cam = best.T_cur_ref.inverse();
   }
+  if (refused) spdlog::info("{} of {} frames between the initial keyframes fit neither plausibly: no pose", refused, n_between);
   // Frames of earlier, failed attempts (the camera hardly moved yet): tracked backwards from the
-  // first keyframe, each from its newer neighbour's pose, until one fails.
+  // first keyframe, each from its newer neighbour's pose, until one fails or is implausible (as
+  // above; the first of them sets the RMSE scale when no frame lies between the keyframes).
   if (!before_init_.empty()) {
     const std::unique_ptr<Tracker> back = mapper_.makeTracker(kf0);
     SE3 T_guess;  // T_cam_kf0 of the newer neighbour (kf0 itself first)
     int n_ok = 0;
+    double ref_rmse = best_rmse;
     for (auto it = before_init_.rbegin(); it != before_init_.rend(); ++it) {
       FrameRecord* rec = recordOf(it->index);
       if (!rec || rec->tracked) continue;
       const TrackResult tr = back->track(ImagePyramid(it->image, options_.tracker.levels), T_guess, 0.0, 0.0);
       if (!tr.ok) break;
+      if (ref_rmse > 1e8) ref_rmse = tr.rmse;
+      if (tr.rmse > std::max(options_.tracker_max_rmse_growth, 1.0) * std::max(ref_rmse, 3.0) ||
+          explainedShare(tr) < options_.tracker_min_explained) {
+        spdlog::debug("frame {} before the initialisation: rmse {:.2f}, explained {:.2f}: implausible, no pose", it->index, tr.rmse,
+                      explainedShare(tr));
+        break;
+      }
       rec->tracked = true;
       rec->ref_kf = kf0.id;
       rec->T_ref_cam = tr.T_cur_ref.inverse();
@@ -241,7 +305,12 @@ bool FrameTracker::bootstrap(const InitResult& init) {
   pending_.clear();
   T_last_ref_ = SE3();
   T_prev_ref_ = SE3::exp((kf0.T_world_cam.inverse() * kf1.T_world_cam).log() / n_steps);
-  recent_rmse_ = 0;
+  // The first frames after the initialisation are judged as every later one: against the RMSE
+  // level of the frames before them, here the first map's own (its BA's final RMS; the first
+  // fits on the shared sequences are at 0.8-1.4 times it). Without it the first frame was taken
+  // whatever it fitted: after a fast turn one at 2.8 times that level, half its points
+  // unexplained and a gain of -0.8, became a keyframe and the map stayed 33 degrees off.
+  recent_rmse_ = mapper_.lastBundleAdjustmentRms();
   last_index_ = kf1.frame_index;
   prev_index_ = kf1.frame_index > 0 ? kf1.frame_index - 1 : kf1.frame_index + 1;  // one frame back, either play direction
   last_a_ = last_b_ = 0;

@@ -303,6 +303,7 @@ void WindowMapper::optimiseWindow() {
   if (ba_hook_) ba_hook_(win, targets_only);
   const BundleAdjustmentReport rep =
       bundleAdjust(win, cam_, options_.ba, targets_only, options_.ba.focal_prior > 0 && !focal_held_ ? &focal_log_scale_ : nullptr);
+  last_ba_rms_ = rep.final_rms;
   spdlog::debug("BA: {} kfs, {} points, {} residuals, rms {:.2f} -> {:.2f}, {} outliers, {} iterations, {} passes, focal info {:.3g} focal x{:.4f}",
                 win.size(), rep.points, rep.residuals, rep.initial_rms, rep.final_rms, rep.outliers_removed, rep.iterations,
                 rep.passes, rep.focal_information, std::exp(focal_log_scale_));

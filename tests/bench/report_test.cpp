@@ -115,6 +115,47 @@ TEST(BenchReport, CellTextsAndTables) {
   EXPECT_NEAR(j["mean"]["methods"]["dsm"]["median_ape"].get<double>(), 0.9, 1e-12);
 }
 
+TEST(BenchReport, SilentFailuresSummedOverTheSuccessfulRunsThatCountedThem) {
+  // s1 left dsm: 3 + 0 (counted) and a run without a count -> "3 (1/2)"; dsm-corner: 1 + 2, and a
+  // failed run's 7 does not count -> "3 (2/2)". s1 right: dsm 0 -> "0 (0/1)", dsm-corner none -> "–".
+  // Totals: dsm 3 frames, 1 of 3 runs; dsm-corner 3 frames, 2 of 2 runs.
+  std::vector<RunRecord> v;
+  const auto with = [&](RunRecord r, long silent) {
+    r.silent = silent, r.silent_checked = silent >= 0 ? 100 : -1;
+    v.push_back(r);
+  };
+  with(ok("dsm", "s1", "left", "fwd", 1, 0.1), 3);
+  with(ok("dsm", "s1", "left", "fwd", 2, 0.2), 0);
+  with(ok("dsm", "s1", "left", "bwd", 1, 0.3), -1);
+  with(ok("dsm-corner", "s1", "left", "fwd", 1, 0.1), 1);
+  with(ok("dsm-corner", "s1", "left", "fwd", 2, 0.1), 2);
+  with(failed("dsm-corner", "s1", "left", "bwd", 1, "exit code 1"), 7);
+  with(ok("dsm", "s1", "right", "fwd", 1, 0.1), 0);
+  with(ok("dsm-corner", "s1", "right", "fwd", 1, 0.1), -1);
+  const BenchReport r = makeReport("t", kMethods, v);
+  ASSERT_EQ(r.rows.size(), 2u);
+  EXPECT_EQ(r.rows[0].cells[0].silent, 3);
+  EXPECT_EQ(r.rows[0].cells[0].silent_runs, 1u);
+  EXPECT_EQ(r.rows[0].cells[0].silent_counted, 2u);
+  EXPECT_EQ(r.rows[0].cells[1].silent, 3);
+  EXPECT_EQ(r.rows[0].cells[1].silent_counted, 2u);
+  const auto t = silentTable(r);
+  ASSERT_EQ(t.size(), 4u);  // header, two rows, totals
+  EXPECT_EQ(t[1], (std::vector<std::string>{"s1", "left", "3 (1/2)", "3 (2/2)"}));
+  EXPECT_EQ(t[2], (std::vector<std::string>{"s1", "right", "0 (0/1)", "–"}));
+  EXPECT_EQ(t[3], (std::vector<std::string>{"total", "", "3 (1/3)", "3 (2/2)"}));
+  const std::string md = reportMarkdown(r);
+  EXPECT_NE(md.find("## Silent failures"), std::string::npos) << md;
+  EXPECT_NE(md.find("| s1 | left | 3 (1/2) | 3 (2/2) |"), std::string::npos) << md;
+  const nlohmann::json j = nlohmann::json::parse(reportJson(r));
+  EXPECT_EQ(j["rows"][0]["methods"]["dsm"]["silent_failures"]["frames"], 3);
+  EXPECT_EQ(j["runs"][0]["silent_failures"], 3);
+  EXPECT_TRUE(j["runs"][2]["silent_failures"].is_null());
+  // No run with a count: no table.
+  EXPECT_EQ(silentTable(makeReport("t", kMethods, fabricated())).size(), 1u);
+  EXPECT_EQ(reportMarkdown(makeReport("t", kMethods, fabricated())).find("Silent failures"), std::string::npos);
+}
+
 TEST(BenchReport, LoopsMeanAndMedianRun) {
   // loops over the successful runs only: (2 + 4) / 2 = 3; the failed run's 10 does not count
   std::vector<RunRecord> v = {ok("dsm", "s", "left", "fwd", 1, 0.3), ok("dsm", "s", "left", "fwd", 2, 0.1),

@@ -21,6 +21,11 @@ struct RunRecord {
   double fps = std::numeric_limits<double>::quiet_NaN();
   double wall_s = std::numeric_limits<double>::quiet_NaN();
   std::string trajectory;  ///< the estimate's file (for the top-view plots)
+  /// Silent failures (docs/eval.md): frames wrong over 10 frames while no loss was reported, and
+  /// the frames checked (-1: not counted, e.g. a failed run); per-segment APE (each map segment
+  /// aligned on its own, frame-weighted) and the segment count (-1 / NaN: unknown).
+  long silent = -1, silent_checked = -1, segments = -1;
+  double ape_per_segment = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct MethodInfo {
@@ -39,6 +44,9 @@ struct ReportCell {
   double loops_mean = 0;       ///< mean loops.accepted over the successful runs
   std::vector<double> apes;    ///< APE of the successful runs (sorted)
   int median_run = -1;         ///< index into BenchReport::runs of the median run (lower middle), -1 none
+  long silent = 0;             ///< silent failures summed over the successful runs that counted them
+  size_t silent_runs = 0;      ///< of those runs, the ones with at least one
+  size_t silent_counted = 0;   ///< successful runs with a count
 };
 
 struct ReportRow {
@@ -72,6 +80,10 @@ std::string cellText(const ReportCell& c);
 std::string reportCaption(const BenchReport& r);
 /// The summary table as text cells: the header, one line per row, the mean row.
 std::vector<std::vector<std::string>> summaryTable(const BenchReport& r);
+/// Silent failures as text cells: a header, one line per row, the totals; per method "F (R/N)":
+/// F frames over the N successful runs that counted them, R of those runs with any. Only the
+/// header when no run has a count.
+std::vector<std::vector<std::string>> silentTable(const BenchReport& r);
 /// The failed runs as text cells: a header, then method, sequence, camera, direction, run, reason.
 std::vector<std::vector<std::string>> failureTable(const BenchReport& r);
 

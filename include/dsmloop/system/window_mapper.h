@@ -51,6 +51,9 @@ class WindowMapper {
   /// initialiser's depth range, then a window BA. nullopt (and the map as before) when fewer
   /// than 100 points got a depth.
   std::optional<std::pair<Keyframe*, Keyframe*>> initialMap(KeyframeJob first, KeyframeJob second, const InitResult& init);
+  /// The final RMS residual (grey levels) of the latest window BA (mapper idle, or the mapping
+  /// thread); 0 before the first. After initialMap: how well the first map explains its images.
+  double lastBundleAdjustmentRms() const { return last_ba_rms_; }
   /// A tracker against `ref` (mapper idle, or the mapping thread): the window's and ref's
   /// covisible keyframes' points projected into it (`covisible_of_ref`: those keyframes when
   /// already known, else computed).
@@ -126,6 +129,7 @@ class WindowMapper {
   double focal_log_scale_ = 0;  ///< focal self-calibration: camera() = cam_ scaled by exp(this)
   /// Segment of the keyframe being mapped (from its job; the tracking side owns the counter).
   int segment_ = 0;
+  double last_ba_rms_ = 0;  ///< final RMS of the latest window BA
   std::vector<Keyframe*> window_;  ///< active window of the current segment, by id
   int reuse_recent_ = -1, reuse_horizon_ = -1;  ///< see setReuseGate
   std::vector<int> covisible_ids_;  ///< covisible keyframes of the newest keyframe (mapKeyframe)

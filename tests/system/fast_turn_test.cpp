@@ -1,0 +1,118 @@
+// Fast turns while the map is young (issue 18): the camera creeps along a circle in the room
+// (4-8 mm a frame) while it swings its view 20-30 degrees either way once a second (up to
+// 190 degrees/s, 60 px a frame). The frames between the two initial keyframes and the first
+// frames after them are the hard ones: a frame there is either posed right or gets no pose
+// (reported), never posed wrong. Before (616a52e): the frames between the initial keyframes were
+// tracked against the second one alone and taken whatever they fitted (20 degrees: APE 0.034 m,
+// 12 frames of the first 1.5 s wrong), and the first frame after the initialisation was taken
+// unjudged (30 degrees: a fit at 2.8x the map's RMSE became a keyframe and the map stayed 33
+// degrees off, APE 1.15 m on a 4.7 m path). Now: 0.0019 m with every frame posed; two losses
+// reported and three segments, each within 1 mm.
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "dsmloop/eval/eval.h"
+#include "dsmloop/eval/segments.h"
+#include "dsmloop/io/trajectory.h"
+#include "dsmloop/synth/synth.h"
+#include "dsmloop/system/runner.h"
+
+namespace dsmloop {
+namespace {
+
+namespace fs = std::filesystem;
+
+/// Camera-to-world poses at 20 Hz: on a 1.5 m circle at 1.35 m height, looking out and ahead, moving
+/// at `slow` times 0.8 m/s for 2 s and then at 0.8 m/s; the view swings by `amp_deg` about the
+/// image's vertical (and 0.3 of it about its horizontal) at 1 Hz, fading out over the third second.
+Trajectory swingingStart(double amp_deg, double slow, int frames) {
+  Trajectory t;
+  for (int k = 0; k < frames; ++k) {
+    const double s = k / 20.0;
+    const double tau = s < 2 ? slow * s : 2 * slow + (s - 2);
+    const double phi = 0.8 * tau / 1.5;  // angle on the circle
+    const Vec3 radial(std::cos(phi), std::sin(phi), 0.0);
+    const double yaw = phi + M_PI / 2 - 0.7;  // as the room's circle: 50 degrees out from ahead
+    const Vec3 z(std::cos(yaw), std::sin(yaw), 0.0), y(0, 0, -1), x = y.cross(z);
+    Mat3 R;
+    R.col(0) = x, R.col(1) = y, R.col(2) = z;
+    const double fade = s < 2 ? 1.0 : std::max(0.0, 3.0 - s);
+    const double w = amp_deg * M_PI / 180.0 * std::sin(2 * M_PI * s) * fade;
+    const Mat3 swing = (Eigen::AngleAxisd(w, Vec3::UnitY()) * Eigen::AngleAxisd(0.3 * w, Vec3::UnitX())).toRotationMatrix();
+    t.push_back(1500000000000000000LL + static_cast<int64_t>(k) * 50000000LL, SE3(R * swing, 1.5 * radial + Vec3(0, 0, 1.35)));
+  }
+  return t;
+}
+
+class FastTurn : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = new std::string((fs::temp_directory_path() / ("dsmloop_fast_turn_" + std::to_string(::getpid()))).string());
+    fs::remove_all(*root_);
+    fs::create_directories(*root_);
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*root_);
+    delete root_;
+  }
+  /// Renders the swinging start and runs it (deterministic mode); returns the output folder.
+  static std::string renderAndRun(const std::string& name, double amp_deg, double slow) {
+    const std::string traj = *root_ + "/" + name + ".tum";
+    writeTrajectory(traj, swingingStart(amp_deg, slow, 160), TrajectoryFormat::Tum);
+    synth::SynthOptions so;
+    so.scene.name = "room";
+    so.trajectory.name = traj;
+    so.frames = 150;
+    so.seed = 3;
+    const std::string data = *root_ + "/" + name;
+    synth::renderDataset(so, data);
+    RunConfig cfg;
+    cfg.system.mapping_thread = false;
+    cfg.system.vocabulary = "none";
+    const std::string out = *root_ + "/" + name + "_out";
+    runDataset(data, cfg, out, false);
+    return out;
+  }
+  static nlohmann::json runJson(const std::string& out) {
+    std::ifstream f(out + "/run.json");
+    return nlohmann::json::parse(f);
+  }
+  static std::string* root_;
+};
+std::string* FastTurn::root_ = nullptr;
+
+TEST_F(FastTurn, FramesBetweenTheInitialKeyframesArePosedRightOrNotAtAll) {
+  const std::string out = renderAndRun("swing20", 20, 0.1);
+  const nlohmann::json j = runJson(out);
+  const std::vector<TrackedFrame> log = readTrackingLog(out + "/tracking.csv");
+  size_t posed_early = 0;
+  for (size_t i = 0; i < 30 && i < log.size(); ++i) posed_early += log[i].posed;
+  std::printf("swing 20 deg: APE %.4f m, %zu of the first 30 frames posed, silent failures %d of %d\n", j["ape_sim3"]["rmse"].get<double>(),
+              posed_early, j["silent_failures"]["failures"].get<int>(), j["silent_failures"]["checked"].get<int>());
+  // No frame of the first 1.5 s is wrong without a reported loss.
+  for (const auto& f : j["silent_failures"]["frames"])
+    EXPECT_GT(f["t_s"].get<double>(), 1500000000.0 + 1.5) << f.dump();
+  EXPECT_EQ(j["segments"].get<int>(), j["ape_per_segment"]["segments"].size());
+}
+
+TEST_F(FastTurn, AWrongFirstFitAfterTheInitialisationIsALossNotTheMap) {
+  const std::string out = renderAndRun("swing30", 30, 0.2);
+  const nlohmann::json j = runJson(out);
+  const Trajectory gt = readTrajectory(*root_ + "/swing30/groundtruth_tum.txt");
+  const double path = pathLength(gt);
+  const double per_segment = j["ape_per_segment"]["weighted_rmse"].get<double>();
+  std::printf("swing 30 deg: APE %.4f m, per segment %.4f m over a %.2f m path, lost %d, segments %d, silent failures %d of %d\n",
+              j["ape_sim3"]["rmse"].get<double>(), per_segment, path, j["lost"].get<int>(), j["segments"].get<int>(),
+              j["silent_failures"]["failures"].get<int>(), j["silent_failures"]["checked"].get<int>());
+  for (const auto& f : j["silent_failures"]["frames"])
+    EXPECT_GT(f["t_s"].get<double>(), 1500000000.0 + 1.5) << f.dump();
+  EXPECT_LT(per_segment, 0.02 * path) << "the map must not stay broken after the turn";
+}
+
+}  // namespace
+}  // namespace dsmloop
