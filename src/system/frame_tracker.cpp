@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/system/motion_model.h"
@@ -297,11 +298,19 @@ bool FrameTracker::bootstrap(const InitResult& init) {
       ++n_ok;
     }
     spdlog::info("{} of {} frames before the initialisation tracked backwards", n_ok, before_init_.size());
+    young_frames_.clear();
+    for (const Pending& p : before_init_) young_frames_.push_back({p.index, p.image});
     before_init_.clear();
+  } else {
+    young_frames_.clear();
   }
   stats_.frames_tracked = static_cast<int>(std::count_if(frames_.begin(), frames_.end(), [](const FrameRecord& f) { return f.tracked; }));
   // The previous frame, assuming constant motion from the first keyframe to the second.
   const double n_steps = static_cast<double>(std::max<size_t>(2, pending_.size()) - 1);
+  for (size_t i = 1; i + 1 < pending_.size(); ++i) young_frames_.push_back({pending_[i].index, pending_[i].image});
+  young_ = options_.retrack_young_keyframes > 0;
+  if (!young_) young_frames_.clear();
+  segment_keyframes_ = 2;
   pending_.clear();
   T_last_ref_ = SE3();
   T_prev_ref_ = SE3::exp((kf0.T_world_cam.inverse() * kf1.T_world_cam).log() / n_steps);
@@ -431,6 +440,41 @@ void FrameTracker::applyCorrection(const MapCorrection& correction, const std::v
   if (lost_segment_ >= 0) lost_segment_ = correction.mergedSegment(lost_segment_);
 }
 
+void FrameTracker::retrackYoungFrames() {
+  young_ = false;
+  std::vector<YoungFrame> frames;
+  frames.swap(young_frames_);
+  std::map<int, std::unique_ptr<Tracker>> trackers;  // by reference keyframe id
+  int moved = 0, kept = 0;
+  double sum_t = 0, sum_r = 0;
+  Map& map = handoff_.map();
+  for (const YoungFrame& y : frames) {
+    FrameRecord* rec = recordOf(y.index);
+    if (!rec || !rec->tracked || rec->keyframe || rec->ref_kf < 0 || static_cast<size_t>(rec->ref_kf) >= map.size()) continue;
+    Keyframe& ref = map.keyframe(static_cast<size_t>(rec->ref_kf));
+    if (ref.pyramid.levels() == 0) continue;  // released (dormant): the pose stays
+    std::unique_ptr<Tracker>& tr = trackers[ref.id];
+    if (!tr) tr = mapper_.makeTracker(ref);
+    const SE3 T_cur_ref = rec->T_ref_cam.inverse();
+    const TrackResult r = tr->track(ImagePyramid(y.image, options_.tracker.levels), T_cur_ref, rec->a, 0.0);
+    // The new fit must explain the view and stay near the old pose (it starts there: a far
+    // minimum is a wrong one, the old pose is kept).
+    const SE3 step = r.T_cur_ref * T_cur_ref.inverse();
+    const double dt = step.translation().norm(), dr = so3Log(step.quat()).norm();
+    const bool near = dt <= 0.5 * T_cur_ref.translation().norm() + 1e-3 && dr <= 2.0 * M_PI / 180.0;
+    if (!r.ok || explainedShare(r) < options_.tracker_min_explained || !near) {
+      ++kept;
+      continue;
+    }
+    rec->T_ref_cam = r.T_cur_ref.inverse();
+    ++moved;
+    sum_t += dt;
+    sum_r += dr;
+  }
+  spdlog::debug("young frames tracked again against {} keyframes: {} moved (mean {:.4f} units, {:.3f} deg), {} kept", trackers.size(), moved,
+                moved ? sum_t / moved : 0.0, moved ? sum_r / moved * 180 / M_PI : 0.0, kept);
+}
+
 bool FrameTracker::relocalise(const ImagePyramid& pyr, size_t index) {
   if (!tracker_ || !ref_ptr_ || ref_ptr_->segment != lost_segment_) return false;
   // A frame after a loss is aligned to the lost reference from where the camera was last and
@@ -504,6 +548,13 @@ bool FrameTracker::relocalise(const ImagePyramid& pyr, size_t index) {
 
 std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
   adoptReference();
+  if (young_ && segment_keyframes_ >= options_.retrack_young_keyframes) {
+    handoff_.waitIdle();  // the map as the newest keyframe's BA left it
+    adoptReference();
+    Timer t;
+    retrackYoungFrames();
+    timings_.add("retrack_young", t.elapsedMs());
+  }
   Timer timer;
   FrameRecord rec;
   rec.index = index;
@@ -538,6 +589,8 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
     frames_since_loss_ = 0;
     ++segment_;
     mapper_.fixAllKeyframes();  // the mapper is idle
+    young_ = false;  // the lost segment's frames keep the poses they have
+    young_frames_.clear();
     state_ = State::Initialising;
     ++stats_.init_attempts;
     stats_.init_failure = InitFailure::TrackingLost;
@@ -586,6 +639,7 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
   rec.setFit(ref_ptr_->id, best, hypothesis);
   frames_.push_back(rec);
   ++stats_.frames_tracked;
+  if (young_) young_frames_.push_back({index, image});
   T_prev_ref_ = T_last_ref_;
   T_last_ref_ = best.T_cur_ref;
   prev_index_ = last_index_;
@@ -622,6 +676,7 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
   }
   deferred_ = 0;
   frames_.back().keyframe = true;
+  ++segment_keyframes_;
   KeyframeJob job;
   job.light.a = ref.light.a + best.a - std::log(exposure / ref.exposure);
   job.light.b = best.b + std::exp(best.a) * ref.light.b;

@@ -21,6 +21,7 @@
 #include "dsmloop/io/trajectory.h"
 #include "dsmloop/synth/synth.h"
 #include "dsmloop/system/runner.h"
+#include "dsmloop/system/system_options.h"
 
 namespace dsmloop {
 namespace {
@@ -28,16 +29,17 @@ namespace {
 namespace fs = std::filesystem;
 
 /// Camera-to-world poses at 20 Hz: on a 1.5 m circle at 1.35 m height, looking out and ahead, moving
-/// at `slow` times 0.8 m/s for 2 s and then at 0.8 m/s; the view swings by `amp_deg` about the
+/// at `slow` times 0.8 m/s for 2 s and then at 0.8 m/s (`outwards`: looking straight out at the
+/// nearer walls); the view swings by `amp_deg` about the
 /// image's vertical (and 0.3 of it about its horizontal) at 1 Hz, fading out over the third second.
-Trajectory swingingStart(double amp_deg, double slow, int frames) {
+Trajectory swingingStart(double amp_deg, double slow, int frames, bool outwards = false) {
   Trajectory t;
   for (int k = 0; k < frames; ++k) {
     const double s = k / 20.0;
     const double tau = s < 2 ? slow * s : 2 * slow + (s - 2);
     const double phi = 0.8 * tau / 1.5;  // angle on the circle
     const Vec3 radial(std::cos(phi), std::sin(phi), 0.0);
-    const double yaw = phi + M_PI / 2 - 0.7;  // as the room's circle: 50 degrees out from ahead
+    const double yaw = outwards ? phi : phi + M_PI / 2 - 0.7;  // the room's circle: 50 degrees out from ahead
     const Vec3 z(std::cos(yaw), std::sin(yaw), 0.0), y(0, 0, -1), x = y.cross(z);
     Mat3 R;
     R.col(0) = x, R.col(1) = y, R.col(2) = z;
@@ -61,9 +63,9 @@ class FastTurn : public ::testing::Test {
     delete root_;
   }
   /// Renders the swinging start and runs it (deterministic mode); returns the output folder.
-  static std::string renderAndRun(const std::string& name, double amp_deg, double slow) {
+  static std::string renderAndRun(const std::string& name, double amp_deg, double slow, bool outwards = false) {
     const std::string traj = *root_ + "/" + name + ".tum";
-    writeTrajectory(traj, swingingStart(amp_deg, slow, 160), TrajectoryFormat::Tum);
+    writeTrajectory(traj, swingingStart(amp_deg, slow, 160, outwards), TrajectoryFormat::Tum);
     synth::SynthOptions so;
     so.scene.name = "room";
     so.trajectory.name = traj;
@@ -71,12 +73,21 @@ class FastTurn : public ::testing::Test {
     so.seed = 3;
     const std::string data = *root_ + "/" + name;
     synth::renderDataset(so, data);
+    return run(data, name + "_out");
+  }
+  static std::string run(const std::string& data, const std::string& name, int retrack_young_keyframes = SystemOptions{}.retrack_young_keyframes) {
     RunConfig cfg;
     cfg.system.mapping_thread = false;
     cfg.system.vocabulary = "none";
-    const std::string out = *root_ + "/" + name + "_out";
+    cfg.system.retrack_young_keyframes = retrack_young_keyframes;
+    const std::string out = *root_ + "/" + name;
     runDataset(data, cfg, out, false);
     return out;
+  }
+  static double apeOf(const std::string& data, const std::string& est) {
+    EvalOptions o;
+    o.align = o.correct_scale = true;
+    return evaluate(readTrajectory(data + "/groundtruth_tum.txt"), readTrajectory(est), o, false).ape.stats.rmse;
   }
   static nlohmann::json runJson(const std::string& out) {
     std::ifstream f(out + "/run.json");
@@ -112,6 +123,26 @@ TEST_F(FastTurn, AWrongFirstFitAfterTheInitialisationIsALossNotTheMap) {
   for (const auto& f : j["silent_failures"]["frames"])
     EXPECT_GT(f["t_s"].get<double>(), 1500000000.0 + 1.5) << f.dump();
   EXPECT_LT(per_segment, 0.02 * path) << "the map must not stay broken after the turn";
+}
+
+TEST_F(FastTurn, FramesOfAYoungMapAreTrackedAgainOnceItHasGrown) {
+  // Looking straight out while creeping: the frames of the first keyframes are tracked against
+  // depths from a few centimetres of baseline. Tracked again once the segment has 8 keyframes,
+  // the frames are as good as the keyframes; without that, several of the first 1.5 s were off
+  // by 1-2 cm over 10 frames (0.3-0.5 degrees) with nothing reported.
+  const std::string out = renderAndRun("creep", 20, 0.1, true);
+  const std::string data = *root_ + "/creep";
+  const std::string off = run(data, "creep_off", 0);
+  const double kf = apeOf(data, out + "/keyframes.txt"), all = apeOf(data, out + "/trajectory.txt");
+  const double all_off = apeOf(data, off + "/trajectory.txt");
+  const nlohmann::json j = runJson(out), j_off = runJson(off);
+  std::printf("creep: keyframes %.4f m, all frames %.4f m (not tracked again: %.4f m), silent failures %d (not tracked again: %d)\n", kf,
+              all, all_off, j["silent_failures"]["failures"].get<int>(), j_off["silent_failures"]["failures"].get<int>());
+  EXPECT_DOUBLE_EQ(apeOf(data, off + "/keyframes.txt"), kf) << "tracking frames again never moves a keyframe";
+  EXPECT_LT(all, 1.5 * kf);
+  EXPECT_LT(all, all_off);
+  for (const auto& f : j["silent_failures"]["frames"])
+    EXPECT_GT(f["t_s"].get<double>(), 1500000000.0 + 1.5) << f.dump();
 }
 
 }  // namespace

@@ -118,6 +118,10 @@ class FrameTracker {
   bool relocalise(const ImagePyramid& pyr, size_t index);
   /// The record of the frame with this play index (searched from the newest).
   FrameRecord* recordOf(size_t index);
+  /// Tracks the young frames again (mapper idle), each from its pose against its reference
+  /// keyframe as the map is now; a fit that explains the view and stays near the old pose
+  /// replaces it. Then the segment is no longer young.
+  void retrackYoungFrames();
 
   // Set at construction.
   const PinholeCamera cam_;  ///< the given calibration
@@ -148,6 +152,15 @@ class FrameTracker {
   int frames_since_loss_ = 0;
   std::optional<RelocCandidate> reloc_candidate_;  ///< a fit awaiting the next frame's confirmation
   std::optional<TrackResult> resume_result_;       ///< the confirming frame's fit, for track()
+  /// Frames posed while the segment is young (before it has retrack_young_keyframes keyframes),
+  /// kept to be tracked again (retrackYoungFrames); the image is shared, not copied.
+  struct YoungFrame {
+    size_t index;
+    cv::Mat image;
+  };
+  std::vector<YoungFrame> young_frames_;
+  bool young_ = false;          ///< the segment's young frames are still to be tracked again
+  int segment_keyframes_ = 0;   ///< keyframes made in the current segment (the initial two included)
 };
 
 }  // namespace dsmloop

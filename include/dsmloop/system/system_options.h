@@ -50,6 +50,11 @@ struct SystemOptions {
   /// tried again from more starts (rotations around the constant-velocity guess, larger
   /// motions); the fit explaining the most points is kept. 0: off.
   double tracker_min_explained = 0.8;
+  /// The frames of a segment's first keyframes are tracked against a young map (depths from
+  /// little parallax). When the segment has made this many keyframes, those frames are tracked
+  /// again, each from its pose, against its reference keyframe with the map grown since
+  /// (FrameTracker::retrackYoungFrames). 0: off.
+  int retrack_young_keyframes = 8;
   int dormant_after = 5;            ///< release a keyframe's pyramid after this many keyframes outside every BA (0: never)
   bool mapping_thread = true;       ///< map in a second thread (false: deterministic, in the caller's thread)
   /// Threaded mode only: the mapping thread waits this long before each keyframe job (a slow
@@ -67,7 +72,7 @@ struct SystemOptions {
     v("tracker", tracker); v("selector", selector); v("ba", ba); v("init", init); v("keyframe", keyframe); v("epipolar", epipolar);
     v("window_size", window_size); v("window_min_visible", window_min_visible); v("fixed_keyframes", fixed_keyframes); v("covisible_keyframes", covisible_keyframes);
     v("covisible_min_ratio", covisible_min_ratio); v("covisible_selection", covisible_selection); v("anchor_keyframes", anchor_keyframes); v("active_points", active_points);
-    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("tracker_min_explained", tracker_min_explained); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("mapper_delay_ms", mapper_delay_ms); v("corners", corners); v("corner", corner);
+    v("activate_max_rel_interval", activate_max_rel_interval); v("activate_min_traces", activate_min_traces); v("backfill_frames", backfill_frames); v("relocalise_frames", relocalise_frames); v("tracker_max_rmse_growth", tracker_max_rmse_growth); v("tracker_min_explained", tracker_min_explained); v("retrack_young_keyframes", retrack_young_keyframes); v("dormant_after", dormant_after); v("mapping_thread", mapping_thread); v("mapper_delay_ms", mapper_delay_ms); v("corners", corners); v("corner", corner);
     v("vocabulary", vocabulary); v("place", place); v("loop", loop); v("seed", seed);
   }
   void check() const {
@@ -83,6 +88,7 @@ struct SystemOptions {
     requireOption(mapper_delay_ms >= 0 && mapper_delay_ms <= 10000, "mapper_delay_ms", "must be in [0, 10000]");
     requireOption(backfill_frames >= 0, "backfill_frames", "must be >= 0");
     requireOption(relocalise_frames >= 0, "relocalise_frames", "must be >= 0");
+    requireOption(retrack_young_keyframes == 0 || retrack_young_keyframes >= 3, "retrack_young_keyframes", "must be 0 (off) or >= 3");
     requireOption(tracker_max_rmse_growth == 0 || tracker_max_rmse_growth >= 1, "tracker_max_rmse_growth", "must be 0 (off) or >= 1");
     requireOption(tracker_min_explained >= 0 && tracker_min_explained <= 1, "tracker_min_explained", "must be in [0, 1]");
     requireOption(active_points >= 100, "active_points", "must be >= 100");
