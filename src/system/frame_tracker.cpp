@@ -440,10 +440,21 @@ void FrameTracker::applyCorrection(const MapCorrection& correction, const std::v
   if (lost_segment_ >= 0) lost_segment_ = correction.mergedSegment(lost_segment_);
 }
 
+void FrameTracker::finish() {
+  if (young_ && !young_frames_.empty() && segment_keyframes_ >= 3) {
+    Timer t;
+    retrackYoungFrames();
+    timings_.add("retrack_young", t.elapsedMs());
+  }
+  young_ = false;
+  young_frames_.clear();
+}
+
 void FrameTracker::retrackYoungFrames() {
   young_ = false;
   std::vector<YoungFrame> frames;
   frames.swap(young_frames_);
+  std::map<int, std::unique_ptr<ImagePyramid>> released;  // pyramids of dormant references (outlive the trackers)
   std::map<int, std::unique_ptr<Tracker>> trackers;  // by reference keyframe id
   int moved = 0, kept = 0;
   double sum_t = 0, sum_r = 0;
@@ -452,9 +463,15 @@ void FrameTracker::retrackYoungFrames() {
     FrameRecord* rec = recordOf(y.index);
     if (!rec || !rec->tracked || rec->keyframe || rec->ref_kf < 0 || static_cast<size_t>(rec->ref_kf) >= map.size()) continue;
     Keyframe& ref = map.keyframe(static_cast<size_t>(rec->ref_kf));
-    if (ref.pyramid.levels() == 0) continue;  // released (dormant): the pose stays
     std::unique_ptr<Tracker>& tr = trackers[ref.id];
-    if (!tr) tr = mapper_.makeTracker(ref);
+    if (!tr) {
+      if (ref.pyramid.levels() == 0) {  // released (dormant): a pyramid of the kept image, left as it is in the map
+        const cv::Mat img = ref.imageOrDecoded();
+        if (img.empty()) continue;
+        released[ref.id] = std::make_unique<ImagePyramid>(img, options_.tracker.levels);
+      }
+      tr = mapper_.makeTracker(ref, nullptr, ref.pyramid.levels() == 0 ? released[ref.id].get() : nullptr);
+    }
     const SE3 T_cur_ref = rec->T_ref_cam.inverse();
     const TrackResult r = tr->track(ImagePyramid(y.image, options_.tracker.levels), T_cur_ref, rec->a, 0.0);
     // The new fit must explain the view and stay near the old pose (it starts there: a far
@@ -548,9 +565,10 @@ bool FrameTracker::relocalise(const ImagePyramid& pyr, size_t index) {
 
 std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& image, size_t index, int64_t t_ns, double exposure) {
   adoptReference();
-  if (young_ && segment_keyframes_ >= options_.retrack_young_keyframes) {
-    handoff_.waitIdle();  // the map as the newest keyframe's BA left it
-    adoptReference();
+  // Threaded mode: only while the mapper happens to be idle. Waiting for it would change which
+  // keyframe this frame is tracked against, a perturbation of the timing that alone moved breadth
+  // and room renders' results by 1.2-7x; a mapper never idle here leaves them to the end (finish).
+  if (young_ && segment_keyframes_ >= options_.retrack_young_keyframes && !handoff_.busyOrPublished()) {
     Timer t;
     retrackYoungFrames();
     timings_.add("retrack_young", t.elapsedMs());
@@ -589,7 +607,9 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
     frames_since_loss_ = 0;
     ++segment_;
     mapper_.fixAllKeyframes();  // the mapper is idle
-    young_ = false;  // the lost segment's frames keep the poses they have
+    // The lost segment's young frames, against its map as it ended (when it has grown at all).
+    if (young_ && segment_keyframes_ >= 3) retrackYoungFrames();
+    young_ = false;
     young_frames_.clear();
     state_ = State::Initialising;
     ++stats_.init_attempts;
@@ -639,7 +659,7 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
   rec.setFit(ref_ptr_->id, best, hypothesis);
   frames_.push_back(rec);
   ++stats_.frames_tracked;
-  if (young_) young_frames_.push_back({index, image});
+  if (young_) young_frames_.push_back({index, image.clone()});  // the caller may reuse its buffer
   T_prev_ref_ = T_last_ref_;
   T_last_ref_ = best.T_cur_ref;
   prev_index_ = last_index_;

@@ -117,14 +117,16 @@ void System::skipFrame(size_t index, int64_t t_ns) { tracker_->skipFrame(index, 
 void System::finish() {
   handoff_.waitIdle();
   tracker_->adoptReference();
-  if (!loop_) return;
-  // Every queued keyframe verified and every correction applied, then the last optimisation.
-  for (;;) {
-    applyLoopCorrection();
-    loop_->waitIdle();
-    if (!loop_->pendingCorrection()) break;
+  if (loop_) {
+    // Every queued keyframe verified and every correction applied, then the last optimisation.
+    for (;;) {
+      applyLoopCorrection();
+      loop_->waitIdle();
+      if (!loop_->pendingCorrection()) break;
+    }
+    if (loop_->finalOptimisation()) applyLoopCorrection();
   }
-  if (loop_->finalOptimisation()) applyLoopCorrection();
+  tracker_->finish();
 }
 
 void System::runWhenMapperIdle(std::function<void()> fn) {

@@ -344,7 +344,7 @@ void WindowMapper::addToPlaceDatabase(Keyframe& kf, const std::vector<Keyframe*>
   timings_.add("place", t.elapsedMs());
 }
 
-std::unique_ptr<Tracker> WindowMapper::makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref) {
+std::unique_ptr<Tracker> WindowMapper::makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref, const ImagePyramid* pyramid) {
   std::vector<ReferencePoint> pts;
   const PinholeCamera cam = camera();
   const SE3 T_ref_world = ref.T_world_cam.inverse();
@@ -362,7 +362,7 @@ std::unique_ptr<Tracker> WindowMapper::makeTracker(Keyframe& ref, const std::vec
     }
   }
   auto tracker = std::make_unique<Tracker>(cam, options_.tracker);
-  tracker->setReference(&ref.pyramid, pts);
+  tracker->setReference(pyramid ? pyramid : &ref.pyramid, pts);
   return tracker;
 }
 

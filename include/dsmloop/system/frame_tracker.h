@@ -76,6 +76,9 @@ class FrameTracker {
   /// Switches tracking to the newest published reference keyframe, if there is one; returns
   /// T_old_new (the new reference in the old one's frame) when it did.
   std::optional<SE3> adoptReference();
+  /// At the end of the run (mapper idle): the young frames not yet tracked again (a threaded
+  /// mapper never idle when it was due) are tracked again now.
+  void finish();
 
   bool initialised() const { return state_ == State::Tracking; }
   /// The reference points the latest frame was tracked against that are in its view, in its
@@ -153,7 +156,7 @@ class FrameTracker {
   std::optional<RelocCandidate> reloc_candidate_;  ///< a fit awaiting the next frame's confirmation
   std::optional<TrackResult> resume_result_;       ///< the confirming frame's fit, for track()
   /// Frames posed while the segment is young (before it has retrack_young_keyframes keyframes),
-  /// kept to be tracked again (retrackYoungFrames); the image is shared, not copied.
+  /// kept to be tracked again (retrackYoungFrames) with a copy of the image.
   struct YoungFrame {
     size_t index;
     cv::Mat image;

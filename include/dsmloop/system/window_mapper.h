@@ -57,7 +57,10 @@ class WindowMapper {
   /// A tracker against `ref` (mapper idle, or the mapping thread): the window's and ref's
   /// covisible keyframes' points projected into it (`covisible_of_ref`: those keyframes when
   /// already known, else computed).
-  std::unique_ptr<Tracker> makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref = nullptr);
+  /// `pyramid`: the reference image's pyramid when ref's own is released (dormant); it must
+  /// outlive the tracker.
+  std::unique_ptr<Tracker> makeTracker(Keyframe& ref, const std::vector<Keyframe*>* covisible_of_ref = nullptr,
+                                       const ImagePyramid* pyramid = nullptr);
   /// Fixes every keyframe of the map (mapper idle): the segment's tracking was lost.
   void fixAllKeyframes();
 
