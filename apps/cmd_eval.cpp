@@ -77,9 +77,9 @@ std::string perSegmentText(const PerSegmentResult& ps) {
 std::string silentText(const SilentFailureResult& sf, const SilentFailureOptions& o, bool with_log) {
   std::string s = fmt::format(
       "\nsilent failures: {} of {} frames checked{} (relative pose over {} frames; translation error above max({:g} x median "
-      "{:.6f} m, {:g} % of the path), rotation error above max({:g} x median {:.4f} deg, {:g} deg))\n",
+      "{:.6f} m, {:g} % of the path), rotation error above {:g} deg (median {:.4f} deg))\n",
       sf.failures.size(), sf.checked, with_log ? "" : " (no tracking log: one segment, every pose counted as not reported lost)",
-      o.window, o.median_factor, sf.median_t, 100 * o.path_share, o.median_factor, sf.median_r_deg, o.angle_deg);
+      o.window, o.median_factor, sf.median_t, 100 * o.path_share, o.angle_deg, sf.median_r_deg);
   for (size_t k = 0; k < sf.failures.size() && k < 10; ++k) {
     const SilentFailure& f = sf.failures[k];
     s += fmt::format("  t {:.6f} s (from {:.6f}, segment {}): translation {:.6f} m over {:.4f} m of path, rotation {:.3f} deg\n",

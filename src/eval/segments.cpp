@@ -334,7 +334,7 @@ SilentFailureResult countSilentFailures(const Trajectory& ref, const Trajectory&
   res.median_t = median(te);
   res.median_r_deg = median(re);
   res.bound_t_factor = silent.median_factor * res.median_t;
-  res.bound_r_deg = std::max(silent.median_factor * res.median_r_deg, silent.angle_deg);
+  res.bound_r_deg = silent.angle_deg;  // absolute: the rotation has no hovering case, and a run drifting in rotation raises its median
   for (const SilentFailure& f : all)
     if (f.t_err > std::max(res.bound_t_factor, silent.path_share * f.path_m) || f.r_err_deg > res.bound_r_deg)
       res.failures.push_back(f);

@@ -78,7 +78,7 @@ struct SilentFailureResult {
   size_t checked = 0;            ///< frames with a pose and a frame of their segment behind them
   double median_t = 0, median_r_deg = 0;
   double bound_t_factor = 0;     ///< median_factor * median_t
-  double bound_r_deg = 0;        ///< max(median_factor * median_r, angle_deg)
+  double bound_r_deg = 0;        ///< angle_deg
   std::vector<SilentFailure> failures;
 };
 /// Frames with a pose whose relative pose over the `window` frames before it (play order, the
@@ -86,11 +86,14 @@ struct SilentFailureResult {
 /// is in another one or has no pose) is wrong: with E = (Q_j^-1 Q_i)^-1 (P_j^-1 P_i) on the
 /// estimate aligned per segment (options' alignment, Sim(3) for a monocular run), a failure has
 ///   |t(E)| > max(median_factor * median |t|, path_share * reference path from j to i), or
-///   angle(E) > max(median_factor * median angle, angle_deg),
-/// medians over all frames checked. The larger of the two bounds: the relative one alone flags a
-/// near-perfect run's ordinary noise, the path share alone every frame of a camera that hovers.
-/// (A run wrong on most of its frames raises its own median: the APE and the per-segment APE
-/// show that one.) `log` gives the play order, the segments and the frames without a pose
+///   angle(E) > angle_deg,
+/// the median over all frames checked. The translation takes the larger of two bounds: the
+/// relative one alone flags a near-perfect run's ordinary noise, the path share alone every frame
+/// of a camera that hovers (5 % of almost no path). The rotation bound is absolute: it has no
+/// hovering case, and a run drifting in rotation on most of its frames raises its own median
+/// (seen: 1.8 degrees per 10 frames on a render turning at 100 degrees/s; a bound relative to it
+/// counted none). A run wrong only in its scale on most frames is left to the APE and the
+/// per-segment APE. `log` gives the play order, the segments and the frames without a pose
 /// (reported lost or not yet initialised: not checked); empty: est's order, one segment.
 SilentFailureResult countSilentFailures(const Trajectory& ref, const Trajectory& est, const std::vector<TrackedFrame>& log,
                                         const EvalOptions& options, const SilentFailureOptions& silent = {});
