@@ -186,20 +186,21 @@ bool FrameTracker::bootstrap(const InitResult& init) {
   first_rmse_ = 0;
   // Frames between the two keyframes: each is tracked against both, against the first from the
   // oldest on and against the second from the newest back, each from the pose interpolated
-  // between the keyframes and from its neighbour's result continued at constant velocity. The
-  // better fit is kept if it is plausible: RMSE within tracker_max_rmse_growth of the best fit
-  // among these frames, and at least tracker_min_explained of the points in view explained. A
-  // frame that fits neither gets no pose rather than a wrong one (on a fast turn such frames were
-  // 23 degrees and 1.6 m off, tracked against the second keyframe alone and accepted).
+  // between the keyframes and from its neighbour's result continued at constant velocity. A fit
+  // is plausible with an RMSE within tracker_max_rmse_growth of the best fit among these frames
+  // and at least tracker_min_explained of the points in view explained; of two plausible fits
+  // the nearer keyframe's is kept. A frame that fits neither gets no pose rather than a wrong one
+  // (on a fast turn such frames were 23 degrees and 1.6 m off, tracked against the second
+  // keyframe alone and accepted).
   const size_t n_between = pending_.size() >= 2 ? pending_.size() - 2 : 0;
   std::vector<TrackResult> fit_first(n_between), fit_second(n_between);
   if (n_between > 0) {
     std::vector<ImagePyramid> pyrs;
     for (size_t k = 0; k < n_between; ++k) pyrs.emplace_back(pending_[k + 1].image, options_.tracker.levels);
     const std::unique_ptr<Tracker> first_tracker = mapper_.makeTracker(kf0);
-    // One pass: frames in `order`, tracked by `tr` against keyframe `kf`; starts: the interpolated
-    // pose and the previous frame's fit continued by its motion (T_cur_ref of the keyframe itself:
-    // identity).
+    // One pass over the frames (oldest first when `forwards`), tracked by `tr` against keyframe
+    // `kf`; starts: the interpolated pose and the previous frame's fit continued by its motion
+    // (before the first fit: the keyframe itself, T_cur_ref identity).
     auto pass = [&](Tracker& tr, const Keyframe& kf, bool forwards, std::vector<TrackResult>& out) {
       const SE3 T_kf_world = kf.T_world_cam.inverse();
       SE3 last, before_last;  // T_cur_ref of the previous two frames in this pass (the keyframe first)
