@@ -6,7 +6,8 @@
 #   bench/subsampled_bench.sh [OUT_DIR] [CONFIG.yaml] [STEPS]
 # STEPS defaults to "2 3 4" for KITTI and "3 5 8" for the desk ("K:2,3 D:3,5" picks them).
 # Prints one markdown row per sequence and direction: frames with a pose, losses, keyframes,
-# APE RMSE after Sim(3) alignment (`dsmloop eval --gt COPY --align sim3`, as evo_ape -as), frames/s.
+# APE RMSE after Sim(3) alignment (`dsmloop eval --gt COPY --align sim3`, as evo_ape -as), frames/s,
+# map segments and silent failures (frames wrong over 10 frames with no loss reported).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-out/bench_subsampled}
@@ -54,8 +55,8 @@ if os.path.isdir(desk):
 PY
 cfg_args=()
 [ -n "$CFG" ] && cfg_args=(--config "$CFG")
-echo "| sequence | direction | frames with a pose | lost | keyframes | APE rmse [m] | frames/s |"
-echo "|---|---|---|---|---|---|---|"
+echo "| sequence | direction | frames with a pose | lost | keyframes | APE rmse [m] | frames/s | segments | silent failures |"
+echo "|---|---|---|---|---|---|---|---|---|"
 for ds in "$OUT"/kitti_every* "$OUT"/desk_every*; do
   [ -d "$ds" ] || continue
   name=$(basename "$ds")
@@ -63,12 +64,15 @@ for ds in "$OUT"/kitti_every* "$OUT"/desk_every*; do
     o="$OUT/run_${name}_$dir"; rm -rf "$o"
     extra=(); [ $dir = backwards ] && extra=(--reverse)
     if ! "$BIN" run "$ds" --out "$o" --no-progress "${cfg_args[@]}" "${extra[@]}" > "$o.log" 2>&1; then
-      echo "| $name | $dir | FAILED: $(tail -1 "$o.log") | | | | |"; continue
+      echo "| $name | $dir | FAILED: $(tail -1 "$o.log") | | | | | | |"; continue
     fi
     # The copy itself is the ground truth: `dsmloop eval` reads its poses with their timestamps,
     # so a run with lost frames is scored on the frames it posed.
     ape=$("$BIN" eval --gt "$ds" --est "$o/trajectory.txt" --align sim3 --json 2>/dev/null |
           /usr/bin/python3 -c 'import json,sys; print("%.4f" % json.load(sys.stdin)["ape"]["rmse"])' 2>/dev/null || echo "-")
-    /usr/bin/python3 -c "import json; j=json.load(open('$o/run.json')); print('| $name | $dir | %d/%d | %d | %d | $ape | %.1f |' % (j['frames_tracked'], j['frames'], j['lost'], j['keyframes'], j['fps']))"
+    # Silent failures: frames wrong over 10 frames with no loss reported (docs/eval.md), on the copy.
+    silent=$("$BIN" eval --gt "$ds" --est "$o/trajectory.txt" --silent --json 2>/dev/null |
+          /usr/bin/python3 -c 'import json,sys; s=json.load(sys.stdin)["silent_failures"]; print("%d/%d" % (s["failures"], s["checked"]))' 2>/dev/null || echo "-")
+    /usr/bin/python3 -c "import json; j=json.load(open('$o/run.json')); print('| $name | $dir | %d/%d | %d | %d | $ape | %.1f | %s | $silent |' % (j['frames_tracked'], j['frames'], j['lost'], j['keyframes'], j['fps'], j.get('segments', '-')))"
   done
 done
