@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "dsmloop/io/trajectory.h"
 #include "dsmloop/util/error.h"
 #include "dsmloop/util/stats.h"
 
@@ -36,31 +37,6 @@ std::string trim(const std::string& s) {
   if (a == std::string::npos) return "";
   const size_t b = s.find_last_not_of(" \t");
   return s.substr(a, b - a + 1);
-}
-
-/// "12.345678901" seconds -> ns, exactly for up to 9 decimals; false when it is not a number.
-bool parseSeconds(const std::string& s, int64_t* ns) {
-  if (s.empty()) return false;
-  size_t i = 0;
-  bool neg = false;
-  if (s[0] == '-' || s[0] == '+') neg = s[0] == '-', i = 1;
-  int64_t whole = 0, frac = 0;
-  int digits = 0, frac_digits = 0;
-  for (; i < s.size() && s[i] != '.'; ++i) {
-    if (s[i] < '0' || s[i] > '9' || whole > 9'000'000'000LL) return false;
-    whole = whole * 10 + (s[i] - '0');
-    ++digits;
-  }
-  if (i < s.size()) {
-    for (++i; i < s.size(); ++i) {
-      if (s[i] < '0' || s[i] > '9') return false;
-      if (frac_digits < 9) frac = frac * 10 + (s[i] - '0'), ++frac_digits;
-    }
-  }
-  if (digits == 0 && frac_digits == 0) return false;
-  for (int k = frac_digits; k < 9; ++k) frac *= 10;
-  *ns = (neg ? -1 : 1) * (whole * 1'000'000'000LL + frac);
-  return true;
 }
 
 /// Every position the same (to rounding): no alignment with a scale exists (Umeyama's variance is
@@ -102,40 +78,66 @@ std::vector<size_t> rowsOfPoses(const Trajectory& est, const std::vector<Tracked
   return rows;
 }
 
-/// est's poses aligned per segment (options' alignment); valid[k] false for a pose that is not
-/// associated, or whose segment has too few poses or could not be aligned.
+/// The associated pairs of one segment: the reference's and the estimate's poses, and the
+/// estimate's indices.
+struct SegmentPairs {
+  int segment = -1;
+  std::vector<size_t> est_idx;
+  Trajectory ref, est;
+};
+/// The association's pairs grouped by the estimate pose's segment, by segment id.
+std::vector<SegmentPairs> pairsBySegment(const Trajectory& ref, const Trajectory& est, const std::vector<int>& seg,
+                                         const EvalOptions& options) {
+  const Association a = associate(ref, est, options.max_diff_s, options.offset_s);
+  std::map<int, std::vector<size_t>> pairs_of;  // segment -> indices into the association
+  for (size_t p = 0; p < a.size(); ++p) pairs_of[seg[a.est_idx[p]]].push_back(p);
+  std::vector<SegmentPairs> out;
+  for (const auto& [s, ps] : pairs_of) {
+    SegmentPairs sp;
+    sp.segment = s;
+    std::vector<size_t> ri;
+    for (size_t p : ps) ri.push_back(a.ref_idx[p]), sp.est_idx.push_back(a.est_idx[p]);
+    sp.ref = select(ref, ri);
+    sp.est = select(est, sp.est_idx);
+    out.push_back(std::move(sp));
+  }
+  return out;
+}
+
+/// Aligns a segment's estimate onto its reference (options' alignment), in place; false when it
+/// has fewer than min_poses poses or none can be found (every position the same).
+bool alignSegment(SegmentPairs& sp, const EvalOptions& options, size_t min_poses, double* scale = nullptr) {
+  if (sp.est.size() < min_poses || (options.correct_scale && positionsCoincide(sp.est))) return false;
+  try {
+    const Alignment al = alignTrajectory(sp.est, sp.ref, options);
+    if (scale) *scale = al.S_ref_est.scale();
+  } catch (const InputError&) {
+    return false;  // positions all equal: no alignment of its own
+  }
+  return true;
+}
+
+/// est's poses aligned per segment; valid[k] false for a pose that is not associated, or whose
+/// segment has too few poses or could not be aligned.
 struct SegmentAligned {
-  std::vector<SE3> P;          ///< aligned estimate pose, by est index
-  std::vector<long> ref_of;    ///< reference index, by est index (-1: not associated)
+  std::vector<SE3> P;                  ///< aligned estimate pose, by est index
+  std::vector<const SE3*> ref_pose;    ///< its reference pose, by est index (only where valid)
   std::vector<bool> valid;
+  std::vector<SegmentPairs> segments;  ///< owns the poses ref_pose points to
 };
 SegmentAligned alignPerSegment(const Trajectory& ref, const Trajectory& est, const std::vector<int>& seg, const EvalOptions& options,
                                size_t min_poses) {
-  const Association a = associate(ref, est, options.max_diff_s, options.offset_s);
   SegmentAligned out;
   out.P = est.T_world_cam;
-  out.ref_of.assign(est.size(), -1);
+  out.ref_pose.assign(est.size(), nullptr);
   out.valid.assign(est.size(), false);
-  std::map<int, std::vector<size_t>> pairs_of;  // segment -> indices into the association
-  for (size_t p = 0; p < a.size(); ++p) {
-    out.ref_of[a.est_idx[p]] = static_cast<long>(a.ref_idx[p]);
-    pairs_of[seg[a.est_idx[p]]].push_back(p);
-  }
-  for (const auto& [s, ps] : pairs_of) {
-    if (ps.size() < min_poses) continue;
-    std::vector<size_t> ri, ei;
-    for (size_t p : ps) ri.push_back(a.ref_idx[p]), ei.push_back(a.est_idx[p]);
-    Trajectory e = select(est, ei);
-    const Trajectory r = select(ref, ri);
-    if (options.correct_scale && positionsCoincide(e)) continue;
-    try {
-      alignTrajectory(e, r, options);
-    } catch (const InputError&) {
-      continue;  // positions all equal: no alignment of its own
-    }
-    for (size_t k = 0; k < ei.size(); ++k) {
-      out.P[ei[k]] = e.T_world_cam[k];
-      out.valid[ei[k]] = true;
+  out.segments = pairsBySegment(ref, est, seg, options);
+  for (SegmentPairs& sp : out.segments) {
+    if (!alignSegment(sp, options, min_poses)) continue;
+    for (size_t k = 0; k < sp.est_idx.size(); ++k) {
+      out.P[sp.est_idx[k]] = sp.est.T_world_cam[k];
+      out.ref_pose[sp.est_idx[k]] = &sp.ref.T_world_cam[k];
+      out.valid[sp.est_idx[k]] = true;
     }
   }
   return out;
@@ -176,8 +178,11 @@ std::vector<TrackedFrame> parseTrackingLog(const std::string& text, const std::s
     if (static_cast<int>(f.size()) <= need)
       throw InputError(source, fmt::format("line {}: {} fields, expected at least {}", line_no, f.size(), need + 1));
     TrackedFrame fr;
-    if (!parseSeconds(f[static_cast<size_t>(col_t)], &fr.t_ns))
+    try {
+      fr.t_ns = parseSecondsToNs(f[static_cast<size_t>(col_t)]);
+    } catch (const InputError&) {
       throw InputError(source, fmt::format("line {}: timestamp '{}' is not a number", line_no, f[static_cast<size_t>(col_t)]));
+    }
     const std::string& tr = f[static_cast<size_t>(col_tracked)];
     if (tr != "0" && tr != "1") throw InputError(source, fmt::format("line {}: tracked is '{}', expected 0 or 1", line_no, tr));
     fr.posed = tr == "1";
@@ -227,30 +232,16 @@ PerSegmentResult evaluatePerSegment(const Trajectory& ref, const Trajectory& est
   options.check();
   if (est_segment.size() != est.size()) throw std::invalid_argument("evaluatePerSegment: one segment per pose");
   const PoseRelation rel = parsePoseRelation(options.pose_relation);
-  const Association a = associate(ref, est, options.max_diff_s, options.offset_s);
-  std::map<int, std::vector<size_t>> pairs_of;
-  for (size_t p = 0; p < a.size(); ++p) pairs_of[est_segment[a.est_idx[p]]].push_back(p);
   PerSegmentResult res;
   double sum = 0;
-  for (const auto& [s, ps] : pairs_of) {
+  for (SegmentPairs& sp : pairsBySegment(ref, est, est_segment, options)) {
     SegmentScore sc;
-    sc.segment = s;
-    sc.poses = ps.size();
-    std::vector<size_t> ri, ei;
-    for (size_t p : ps) ri.push_back(a.ref_idx[p]), ei.push_back(a.est_idx[p]);
-    const Trajectory r = select(ref, ri);
-    Trajectory e = select(est, ei);
-    sc.path_m = pathLength(r);
-    if (ps.size() >= min_poses && !(options.correct_scale && positionsCoincide(e))) {
-      try {
-        sc.scale = alignTrajectory(e, r, options).S_ref_est.scale();
-        sc.ape = computeApe(r, e, rel).stats;
-        sc.scored = true;
-      } catch (const InputError&) {
-        sc.scored = false;  // its positions all coincide: a pose that never moved
-      }
-    }
+    sc.segment = sp.segment;
+    sc.poses = sp.est.size();
+    sc.path_m = pathLength(sp.ref);
+    sc.scored = alignSegment(sp, options, min_poses, &sc.scale);
     if (sc.scored) {
+      sc.ape = computeApe(sp.ref, sp.est, rel).stats;
       res.poses_scored += sc.poses;
       sum += static_cast<double>(sc.poses) * sc.ape.rmse;
     } else {
@@ -294,7 +285,7 @@ SilentFailureResult countSilentFailures(const Trajectory& ref, const Trajectory&
 
   SilentFailureResult res;
   std::vector<SilentFailure> all;
-  const auto pos = [&](long k) { return ref.T_world_cam[static_cast<size_t>(al.ref_of[static_cast<size_t>(k)])]; };
+  const auto pos = [&](long k) { return *al.ref_pose[static_cast<size_t>(k)]; };
   for (size_t p = 0; p < order.size(); ++p) {
     const long i = order[p];
     if (i < 0) continue;

@@ -242,7 +242,13 @@ bool FrameTracker::bootstrap(const InitResult& init) {
   for (size_t k = 0; k < n_between; ++k)
     for (const TrackResult* r : {&fit_first[k], &fit_second[k]})
       if (r->ok) best_rmse = std::min(best_rmse, r->rmse);
-  const double max_rmse = std::max(options_.tracker_max_rmse_growth, 1.0) * std::max(best_rmse, 3.0);
+  // Plausible against a reference RMSE: within tracker_max_rmse_growth of it (at least 3 grey
+  // levels), and at least tracker_min_explained of the points in view explained.
+  const double growth = std::max(options_.tracker_max_rmse_growth, 1.0);
+  auto plausibleAgainst = [&](const TrackResult& r, double ref_rmse) {
+    return r.ok && r.rmse <= growth * std::max(ref_rmse, 3.0) && explainedShare(r) >= options_.tracker_min_explained;
+  };
+  const double max_rmse = growth * std::max(best_rmse, 3.0);
   int refused = 0;
   for (size_t i = 0; i < pending_.size(); ++i) {
     FrameRecord* rec = recordOf(pending_[i].index);
@@ -255,7 +261,7 @@ bool FrameTracker::bootstrap(const InitResult& init) {
     }
     const TrackResult& a = fit_first[i - 1];
     const TrackResult& b = fit_second[i - 1];
-    auto fits = [&](const TrackResult& r) { return r.ok && r.rmse <= max_rmse && explainedShare(r) >= options_.tracker_min_explained; };
+    auto fits = [&](const TrackResult& r) { return plausibleAgainst(r, best_rmse); };
     // Both plausible: the nearer keyframe's (the smaller motion; RMSEs against two point sets
     // do not compare).
     const bool use_first = fits(a) && (!fits(b) || 2 * i <= pending_.size() - 1);
@@ -286,8 +292,7 @@ bool FrameTracker::bootstrap(const InitResult& init) {
       const TrackResult tr = back->track(ImagePyramid(it->image, options_.tracker.levels), T_guess, 0.0, 0.0);
       if (!tr.ok) break;
       if (ref_rmse > 1e8) ref_rmse = tr.rmse;
-      if (tr.rmse > std::max(options_.tracker_max_rmse_growth, 1.0) * std::max(ref_rmse, 3.0) ||
-          explainedShare(tr) < options_.tracker_min_explained) {
+      if (!plausibleAgainst(tr, ref_rmse)) {
         spdlog::debug("frame {} before the initialisation: rmse {:.2f}, explained {:.2f}: implausible, no pose", it->index, tr.rmse,
                       explainedShare(tr));
         break;
@@ -442,16 +447,13 @@ void FrameTracker::applyCorrection(const MapCorrection& correction, const std::v
 }
 
 void FrameTracker::finish() {
-  if (young_ && !young_frames_.empty() && segment_keyframes_ >= 3) {
-    Timer t;
-    retrackYoungFrames();
-    timings_.add("retrack_young", t.elapsedMs());
-  }
+  if (young_ && !young_frames_.empty() && segment_keyframes_ >= 3) retrackYoungFrames();
   young_ = false;
   young_frames_.clear();
 }
 
 void FrameTracker::retrackYoungFrames() {
+  const Timer timer;
   young_ = false;
   std::vector<YoungFrame> frames;
   frames.swap(young_frames_);
@@ -491,6 +493,7 @@ void FrameTracker::retrackYoungFrames() {
   }
   spdlog::debug("young frames tracked again against {} keyframes: {} moved (mean {:.4f} units, {:.3f} deg), {} kept", trackers.size(), moved,
                 moved ? sum_t / moved : 0.0, moved ? sum_r / moved * 180 / M_PI : 0.0, kept);
+  timings_.add("retrack_young", timer.elapsedMs());
 }
 
 bool FrameTracker::relocalise(const ImagePyramid& pyr, size_t index) {
@@ -569,11 +572,7 @@ std::optional<KeyframeJob> FrameTracker::track(ImagePyramid pyr, const cv::Mat& 
   // Threaded mode: only while the mapper happens to be idle. Waiting for it would change which
   // keyframe this frame is tracked against, a perturbation of the timing that alone moved breadth
   // and room renders' results by 1.2-7x; a mapper never idle here leaves them to the end (finish).
-  if (young_ && segment_keyframes_ >= options_.retrack_young_keyframes && !handoff_.busyOrPublished()) {
-    Timer t;
-    retrackYoungFrames();
-    timings_.add("retrack_young", t.elapsedMs());
-  }
+  if (young_ && segment_keyframes_ >= options_.retrack_young_keyframes && !handoff_.busyOrPublished()) retrackYoungFrames();
   Timer timer;
   FrameRecord rec;
   rec.index = index;

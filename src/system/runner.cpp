@@ -48,18 +48,32 @@ void writePly(const std::string& path, const Map& map, const PinholeCamera& cam)
   file.commit();
 }
 
-/// One line per processed frame in play order: how it was tracked (docs/run.md, "tracking.csv").
-/// The segment column: the map segment of the frame's reference keyframe at the end of the run
-/// (segments joined by a loop have one id), empty for a frame without a pose.
-void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& frames, const Map& map) {
+/// The frames in play order as the evaluation reads them (eval/segments.h): time, whether posed,
+/// and the map segment of the reference keyframe at the end of the run (segments joined by a
+/// loop have one id; -1 without a pose).
+std::vector<TrackedFrame> trackingLog(const System& system) {
+  std::vector<TrackedFrame> log;
+  for (const FrameRecord& r : system.frames()) {
+    TrackedFrame f;
+    f.t_ns = r.t_ns;
+    f.posed = system.framePose(r).has_value();
+    if (f.posed) f.segment = system.map().keyframe(static_cast<size_t>(r.ref_kf)).segment;
+    log.push_back(f);
+  }
+  return log;
+}
+
+/// One line per processed frame in play order: how it was tracked (docs/run.md, "tracking.csv");
+/// `log` (trackingLog) gives the segment column, empty for a frame without a pose.
+void writeTrackingCsv(const std::string& path, const std::vector<FrameRecord>& frames, const std::vector<TrackedFrame>& log) {
   AtomicFile file(path);
   std::ostream& out = file.stream();
   out << "# frame,timestamp_s,tracked,keyframe,ref_keyframe,rmse,inlier_ratio,visible_ratio,flow_t_px,flow_rt_px,rel_gain_a,hypothesis,explained,"
          "segment\n";
   char buf[128];
-  for (const FrameRecord& r : frames) {
-    const bool has_segment = r.tracked && r.ref_kf >= 0 && static_cast<size_t>(r.ref_kf) < map.size();
-    const std::string segment = has_segment ? std::to_string(map.keyframe(static_cast<size_t>(r.ref_kf)).segment) : std::string();
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const FrameRecord& r = frames[i];
+    const std::string segment = log[i].posed ? std::to_string(log[i].segment) : std::string();
     std::snprintf(buf, sizeof buf, "%.9f", nsToSec(r.t_ns));
     out << r.index << ',' << buf << ',' << (r.tracked ? 1 : 0) << ',' << (r.keyframe ? 1 : 0) << ',' << r.ref_kf << ',';
     if (r.tracked && r.hypothesis) {
@@ -209,7 +223,8 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
   // The map's points through the camera the map was built with (focal lengths as refined).
   const PinholeCamera used = system.camera();
   writePly(out_dir + "/map.ply", system.map(), used);
-  writeTrackingCsv(out_dir + "/tracking.csv", system.frames(), system.map());
+  const std::vector<TrackedFrame> log = trackingLog(system);
+  writeTrackingCsv(out_dir + "/tracking.csv", system.frames(), log);
   const LoopCloser* loops = system.loopCloser();
   if (loops) writeLoopsCsv(out_dir + "/loops.csv", loops->records());
 
@@ -270,9 +285,8 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     // them): more than one means the trajectory is in several frames and scales
     // (`dsmloop eval --per-segment` scores each on its own).
     std::vector<int> segs;
-    for (const FrameRecord& r : system.frames())
-      if (r.tracked && r.ref_kf >= 0 && static_cast<size_t>(r.ref_kf) < system.map().size())
-        segs.push_back(system.map().keyframe(static_cast<size_t>(r.ref_kf)).segment);
+    for (const TrackedFrame& f : log)
+      if (f.posed) segs.push_back(f.segment);
     std::sort(segs.begin(), segs.end());
     j["segments"] = std::unique(segs.begin(), segs.end()) - segs.begin();
   }
@@ -368,10 +382,10 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     j["localisation"] = l;
   }
   if (auto gt = ds->groundTruth(); gt && traj.size() >= 3) {
+    EvalOptions eo;  // evo_ape -as
+    eo.align = true;
+    eo.correct_scale = true;
     try {
-      EvalOptions eo;
-      eo.align = true;
-      eo.correct_scale = true;
       const EvalResult er = evaluate(*gt, traj, eo);
       sum.has_ape = true;
       sum.ape_rmse = er.ape.stats.rmse;
@@ -380,29 +394,16 @@ RunSummary runDataset(const std::string& path, const RunConfig& config, const st
     } catch (const std::exception& e) {
       spdlog::warn("evaluation against the dataset's ground truth failed: {}", e.what());
     }
+    // Per segment and silent failures (eval/segments.h), on the same log as tracking.csv.
     if (traj.size() >= 10) try {
-      EvalOptions eo;
-      eo.align = true;
-      eo.correct_scale = true;
-      // Per segment and silent failures (eval/segments.h); the same log as tracking.csv: play order, poses and segments.
-      std::vector<TrackedFrame> log;
-      for (const FrameRecord& r : system.frames()) {
-        TrackedFrame f;
-        f.t_ns = r.t_ns;
-        f.posed = system.framePose(r).has_value();
-        if (f.posed) f.segment = system.map().keyframe(static_cast<size_t>(r.ref_kf)).segment;
-        log.push_back(f);
-      }
       const PerSegmentResult ps = evaluatePerSegment(*gt, traj, segmentsOfPoses(traj, log, eo.max_diff_s), eo);
       sum.ape_per_segment = ps.weighted_rmse;
       sum.segments_scored = static_cast<int>(std::count_if(ps.segments.begin(), ps.segments.end(), [](const SegmentScore& c) { return c.scored; }));
       j["ape_per_segment"] = perSegmentJson(ps);
-      {
-        const SilentFailureResult sf = countSilentFailures(*gt, traj, log, eo);
-        sum.silent_checked = sf.checked;
-        sum.silent_failures = sf.failures.size();
-        j["silent_failures"] = silentFailuresJson(sf);
-      }
+      const SilentFailureResult sf = countSilentFailures(*gt, traj, log, eo);
+      sum.silent_checked = sf.checked;
+      sum.silent_failures = sf.failures.size();
+      j["silent_failures"] = silentFailuresJson(sf);
     } catch (const std::exception& e) {
       spdlog::warn("per-segment evaluation against the dataset's ground truth failed: {}", e.what());
     }
