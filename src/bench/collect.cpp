@@ -53,15 +53,20 @@ class GroundTruths {
   std::map<std::string, Entry> cache_;
 };
 
-/// dsmloop eval --align sim3: association within 10 ms, Umeyama Sim(3), APE of the translations.
-EvalResult evaluateTrajectory(const Trajectory& gt, const std::string& est_path) {
+/// As dsmloop eval reads an estimate (repeated timestamps accepted, as evo does).
+Trajectory readEstimate(const std::string& est_path) {
   TrajectoryReadOptions ro;
   ro.allow_duplicate_timestamps = true;
-  const Trajectory est = readTrajectory(est_path, TrajectoryFormat::Auto, ro);
+  return readTrajectory(est_path, TrajectoryFormat::Auto, ro);
+}
+
+/// dsmloop eval --align sim3: association within 10 ms, Umeyama Sim(3), APE of the translations.
+EvalOptions sim3Options() {
   EvalOptions o;
   o.align = o.correct_scale = true;
-  return evaluate(gt, est, o, false);
+  return o;
 }
+EvalResult evaluateTrajectory(const Trajectory& gt, const Trajectory& est) { return evaluate(gt, est, sim3Options(), false); }
 
 /// Sets r.ok/r.ape/r.reason from the evaluation of r.trajectory (r.ok must hold before).
 void addApe(RunRecord& r, const Trajectory* gt, const std::string& gt_error) {
@@ -70,8 +75,10 @@ void addApe(RunRecord& r, const Trajectory* gt, const std::string& gt_error) {
     r.ok = false, r.reason = gt_error;
     return;
   }
+  Trajectory est;
   try {
-    r.ape = evaluateTrajectory(*gt, r.trajectory).ape.stats.rmse;
+    est = readEstimate(r.trajectory);
+    r.ape = evaluateTrajectory(*gt, est).ape.stats.rmse;
   } catch (const std::exception& e) {
     r.ok = false, r.reason = std::string("evaluation failed: ") + e.what();
     return;
@@ -79,11 +86,7 @@ void addApe(RunRecord& r, const Trajectory* gt, const std::string& gt_error) {
   // Silent failures and the per-segment APE, from the run's tracking.csv when it has one (a
   // dsmloop run; another system's trajectory is one segment with no loss reported).
   try {
-    TrajectoryReadOptions ro;
-    ro.allow_duplicate_timestamps = true;
-    const Trajectory est = readTrajectory(r.trajectory, TrajectoryFormat::Auto, ro);
-    EvalOptions o;
-    o.align = o.correct_scale = true;
+    const EvalOptions o = sim3Options();
     const fs::path log_path = fs::path(r.trajectory).parent_path() / "tracking.csv";
     std::error_code ec;
     const std::vector<TrackedFrame> log = fs::is_regular_file(log_path, ec) ? readTrackingLog(log_path.string()) : std::vector<TrackedFrame>{};
@@ -167,7 +170,7 @@ std::vector<TopView> medianTopViews(const BenchReport& rep, const BenchPlan& pla
       const Trajectory* gt = gts.get(findSequence(plan, r.seq), r.camera, &err);
       if (!gt) continue;
       try {
-        const EvalResult e = evaluateTrajectory(*gt, r.trajectory);
+        const EvalResult e = evaluateTrajectory(*gt, readEstimate(r.trajectory));
         const PlotData d = preparePlot(e, "auto");
         const char* names = "xyz";
         views.push_back({r.seq, r.camera, r.method, std::string{names[d.ax], names[d.ay]}, thinOut(d.ref, d.ax, d.ay),
