@@ -8,6 +8,8 @@
 #include <bit>
 #include <cmath>
 #include <limits>
+#include <map>
+#include <array>
 #include <memory>
 #include <type_traits>
 
@@ -35,28 +37,29 @@ void RealismOptions::check() const {
 namespace {
 constexpr int kTile = 8;
 
-/// A quad expressed in the camera frame for one pose (floats for speed).
+/// A quad expressed in the camera frame for one pose (floats for speed). What the culling reads
+/// comes first, together (the regions' and tiles' tests touch one or two cache lines of it).
 struct CamQuad {
+  // bounding sphere as seen from the camera: unit direction and angular radius
+  float dir[3];
+  float cos_ext, sin_ext, ext;
+  float near;  // lower bound of the distance from the camera to any point of the quad
+  int id;
+  // Unit normals of the 4 planes through the camera and the quad's edges, pointing inwards: a
+  // ray hits the quad only if it is on the inner side of all four.
+  float edge[4][3];
+  bool contains_camera;
   float n[3];    // unit normal
   float on;      // o . n  (negative when the camera is in front)
   float o[3];    // origin
   float a[3];    // dual vector: s = (p - o) . a
   float b[3];    // dual vector: r = (p - o) . b
   float texels_per_m;
-  int id;
   // material
   float uv0[2], du[2], dv[2];
   float gain, offset;
   const Texture* tex;
   Scene::LightMapView lm;
-  // bounding sphere as seen from the camera: unit direction and angular radius
-  float dir[3];
-  float cos_ext, sin_ext, ext;
-  bool contains_camera;
-  float near;  // lower bound of the distance from the camera to any point of the quad
-  // Unit normals of the 4 planes through the camera and the quad's edges, pointing inwards: a
-  // ray hits the quad only if it is on the inner side of all four.
-  float edge[4][3];
 };
 
 inline float dot3(const float* a, const float* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
@@ -75,24 +78,36 @@ struct Candidate {
   int quad;  // its record
 };
 
-/// Candidates are sorted by `near` (a lower bound of their distance), so the loop stops as soon
-/// as no remaining candidate can be nearer than the best hit.
-inline Sample castRay(const float* d, const Candidate* cand, int ncand) {
+/// The nearest hit among a tile's candidates, and its position in the list (-1: none). Of hits at
+/// the same distance the first in the list wins. `hint` (a position, -1: none) is tried first:
+/// the hit of a neighbouring ray, which is usually this ray's too, so that every candidate nearer
+/// in the list order but farther along the ray fails on its distance alone (on a wall split into
+/// pieces, all pieces share the plane: without the hint each had its in-quad test until the
+/// right one). Candidates are sorted by `near` (a lower bound of their distance), so the loop
+/// stops as soon as no remaining candidate can be nearer than the best hit, or as near and first.
+inline Sample castRay(const float* d, const Candidate* cand, int ncand, int hint, int* hit_k) {
   Sample best{std::numeric_limits<float>::infinity(), -1, 0, 0, 0};
-  for (int k = 0; k < ncand; ++k) {
+  int best_k = ncand;
+  auto test = [&](int k) {
     const Candidate& q = cand[k];
-    if (q.near >= best.t) break;
     const float denom = dot3(d, q.n);
-    if (denom >= 0.f) continue;
+    if (denom >= 0.f) return;
     const float t = q.on / denom;
-    if (!(t > 0.f) || t >= best.t) continue;
+    if (!(t > 0.f) || t > best.t || (t == best.t && k > best_k)) return;
     const float p[3] = {t * d[0] - q.o[0], t * d[1] - q.o[1], t * d[2] - q.o[2]};
     const float s = dot3(p, q.a);
-    if (s < 0.f || s > 1.f) continue;
+    if (s < 0.f || s > 1.f) return;
     const float r = dot3(p, q.b);
-    if (r < 0.f || r > 1.f) continue;
+    if (r < 0.f || r > 1.f) return;
     best = Sample{t, q.quad, s, r, denom};
+    best_k = k;
+  };
+  if (hint >= 0 && hint < ncand) test(hint);
+  for (int k = 0; k < ncand; ++k) {
+    if (cand[k].near > best.t) break;
+    if (k != hint) test(k);
   }
+  *hit_k = best.quad >= 0 ? best_k : -1;
   return best;
 }
 
@@ -163,6 +178,8 @@ Renderer::Tile Renderer::makeRegion(int x0, int y0, int x1, int y1) const {
 namespace {
 /// Sizes (pixels) of the culling regions between the whole image and the tiles, coarse to fine.
 constexpr int kLevels[] = {128, 32, 16};
+/// Cell size of the quad clusters (m): KITTI 00's street (67k quads) has about 1,800 of them.
+constexpr double kClusterM = 16.0;
 }  // namespace
 
 Renderer::Renderer(const Scene& scene, const SynthCamera& camera) : scene_(scene), camera_(camera) {
@@ -188,6 +205,40 @@ Renderer::Renderer(const Scene& scene, const SynthCamera& camera) : scene_(scene
     up = size;
   }
   tiles_ = grid(kTile, up);
+
+  // Clusters: the quads' bounding spheres (as the per-frame set-up computes them) by grid cell.
+  const auto& quads = scene.quads();
+  std::map<std::array<int64_t, 3>, size_t> cell_of;
+  std::vector<std::vector<std::pair<Vec3, double>>> spheres;
+  for (size_t i = 0; i < quads.size(); ++i) {
+    const Quad& q = quads[i];
+    const Vec3 centre = q.origin + 0.5 * (q.edge_u + q.edge_v);
+    const double radius = 0.5 * std::max((q.edge_u + q.edge_v).norm(), (q.edge_u - q.edge_v).norm()) * 1.0001 + 1e-6;
+    std::array<int64_t, 3> key;
+    for (int k = 0; k < 3; ++k) key[k] = static_cast<int64_t>(std::floor(centre[k] / kClusterM));
+    const auto [it, fresh] = cell_of.emplace(key, clusters_.size());
+    if (fresh) {
+      clusters_.emplace_back();
+      spheres.emplace_back();
+    }
+    clusters_[it->second].quads.push_back(static_cast<int>(i));
+    spheres[it->second].emplace_back(centre, radius);
+  }
+  for (size_t c = 0; c < clusters_.size(); ++c) {
+    Vec3 lo = spheres[c].front().first, hi = lo;
+    for (const auto& [p, r] : spheres[c]) {
+      lo = lo.cwiseMin(p);
+      hi = hi.cwiseMax(p);
+    }
+    Cluster& cl = clusters_[c];
+    cl.centre = 0.5 * (lo + hi);
+    cl.radius = 0;
+    for (const auto& [p, r] : spheres[c]) cl.radius = std::max(cl.radius, (p - cl.centre).norm() + r);
+    cl.radius = cl.radius * 1.001 + 1e-3;  // every quad's sphere well inside
+  }
+  surface_.resize(quads.size() + 1);
+  surface_[0] = -1;
+  for (size_t i = 0; i < quads.size(); ++i) surface_[i + 1] = quads[i].surface;
 }
 
 void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv::Mat* depth,
@@ -196,6 +247,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   irradiance.create(h, w, CV_32F);
   cv::Mat ids(h, w, CV_32S);
   cv::Mat tmat(h, w, CV_32F);
+  cv::Mat hit_k(h, w, CV_32S);  // the hit's position in its tile's candidate list (-1: none)
   const SE3 T_cam_world = T_world_cam.inverse();
   const Mat3 R = T_cam_world.rotation();
   const auto& quads = scene_.quads();
@@ -214,7 +266,9 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   // Quad i in the camera frame, in two steps: what the image's cone test needs (false: the quad
   // faces away or lies outside the image's cone), then the rest.
   const Tile& image = levels_.front().front();
-  auto cullPart = [&](size_t i, CamQuad& c) {
+  // `test_only`: only the answer is needed (the edge planes are computed only when the cone test
+  // passes: the answer is the same).
+  auto cullPart = [&](size_t i, CamQuad& c, bool test_only) {
     const Quad& q = quads[i];
     const Vec3 n = R * q.normal();
     const Vec3 o = T_cam_world * q.origin;
@@ -234,6 +288,10 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
       c.cos_ext = static_cast<float>(std::cos(ext));
       c.sin_ext = static_cast<float>(std::sin(ext));
       c.ext = static_cast<float>(ext);
+      if (test_only) {
+        const float cos_sum = image.cos_half * c.cos_ext - image.sin_half * c.sin_ext;
+        if (image.half + c.ext < 3.14159f && dot3(image.axis, c.dir) < cos_sum) return false;
+      }
     }
     const Vec3 p[4] = {o, o + eu, o + eu + ev, o + ev};
     for (int e = 0; e < 4; ++e) {
@@ -273,31 +331,46 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
     c.id = static_cast<int>(i);
     c.texels_per_m = static_cast<float>(std::sqrt(q.du.norm() / q.edge_u.norm() * q.dv.norm() / q.edge_v.norm()));
   };
-  // Only the quads in view get a record (a scene of 67k quads has a few thousand in view): they
-  // are found first, then set up in index order, so record k's index order is the quads' order.
-  std::vector<char> in_view(quads.size(), 0);
-  tbb::parallel_for(size_t{0}, quads.size(), [&](size_t i) {
-    CamQuad c;
-    in_view[i] = cullPart(i, c);
-  });
-  std::vector<int> visible;  // quad ids in view, in index order
-  for (size_t i = 0; i < quads.size(); ++i)
-    if (in_view[i]) visible.push_back(static_cast<int>(i));
+  // Only the quads in view get a record (a scene of 67k quads has a few thousand in view), made
+  // per cluster and gathered in cluster order; the tiles' lists are sorted with ties broken by
+  // quad id, so the record order changes nothing. Clusters outside the image's cone are skipped
+  // whole (with a margin of 1 mrad, far above the float rounding of the quads' own test: a quad
+  // of a skipped cluster fails that test).
+  const Vec3 image_axis(image.axis[0], image.axis[1], image.axis[2]);
+  const double image_half = static_cast<double>(image.half) + 1e-3;
   static_assert(std::is_trivially_default_constructible_v<CamQuad>);
-  const std::unique_ptr<CamQuad[]> cq(new CamQuad[std::max<size_t>(1, visible.size())]);  // not zeroed
-  tbb::parallel_for(size_t{0}, visible.size(), [&](size_t k) {
-    const size_t i = static_cast<size_t>(visible[k]);
-    cullPart(i, cq[k]);
-    restPart(i, cq[k]);
+  std::vector<std::vector<CamQuad>> found(clusters_.size());
+  tbb::parallel_for(size_t{0}, clusters_.size(), [&](size_t ci) {
+    const Cluster& cl = clusters_[ci];
+    const Vec3 centre = T_cam_world * cl.centre;
+    const double dist = centre.norm();
+    if (dist > cl.radius) {
+      const double ext = std::asin(cl.radius / dist);
+      const double angle = std::acos(std::clamp(image_axis.dot(centre) / dist, -1.0, 1.0));
+      if (image_half + ext < M_PI && angle > image_half + ext) return;
+    }
+    CamQuad c;
+    for (int i : cl.quads)
+      if (cullPart(static_cast<size_t>(i), c, true)) {
+        restPart(static_cast<size_t>(i), c);
+        found[ci].push_back(c);
+      }
   });
-  std::vector<int> front(visible.size());  // records of the quads in view
+  std::vector<size_t> first(clusters_.size() + 1, 0);
+  for (size_t ci = 0; ci < clusters_.size(); ++ci) first[ci + 1] = first[ci] + found[ci].size();
+  const size_t n_view = first.back();
+  const std::unique_ptr<CamQuad[]> cq(new CamQuad[std::max<size_t>(1, n_view)]);  // not zeroed
+  tbb::parallel_for(size_t{0}, clusters_.size(), [&](size_t ci) {
+    std::copy(found[ci].begin(), found[ci].end(), cq.get() + first[ci]);
+  });
+  std::vector<int> front(n_view);  // records of the quads in view
   for (size_t k = 0; k < front.size(); ++k) front[k] = static_cast<int>(k);
 
   const int ntiles = static_cast<int>(tiles_.size());
-  std::vector<std::vector<int>> cand(static_cast<size_t>(ntiles));
   std::vector<std::vector<Candidate>> packed(static_cast<size_t>(ntiles));
   const CamQuad* Q = cq.get();
   auto cull = [&](const Tile& region, const std::vector<int>& in, std::vector<int>& out) {
+    out.reserve(in.size());
     for (int qi : in)
       if (mayHit(region, Q[qi])) out.push_back(qi);
   };
@@ -313,36 +386,45 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
   }
   tbb::parallel_for(0, ntiles, [&](int ti) {
     const Tile& tile = tiles_[static_cast<size_t>(ti)];
-    std::vector<int>& list = cand[static_cast<size_t>(ti)];
-    cull(tile, upper[static_cast<size_t>(tile.parent)], list);
-    // Nearest first (ties by index: deterministic).
-    std::sort(list.begin(), list.end(), [&](int a, int b) {
-      return Q[a].near < Q[b].near || (Q[a].near == Q[b].near && a < b);
-    });
+    // The tile's candidates, nearest first (ties by quad id: deterministic), sorted by value.
+    struct Key {
+      float near;
+      int id, rec;
+    };
+    thread_local std::vector<Key> keys;  // reused
+    keys.clear();
+    for (int qi : upper[static_cast<size_t>(tile.parent)])
+      if (mayHit(tile, Q[qi])) keys.push_back({Q[qi].near, Q[qi].id, qi});
+    std::sort(keys.begin(), keys.end(),
+              [](const Key& a, const Key& b) { return a.near < b.near || (a.near == b.near && a.id < b.id); });
     std::vector<Candidate>& pc = packed[static_cast<size_t>(ti)];
-    pc.resize(list.size());
-    for (size_t k = 0; k < list.size(); ++k) {
-      const CamQuad& q = Q[list[k]];
-      Candidate& c = pc[k];
+    pc.reserve(keys.size());
+    for (const Key& key : keys) {
+      const CamQuad& q = Q[key.rec];
+      Candidate c;  // every field set (a zeroed list cost a memset of ~9 MB a frame)
       c.near = q.near;
       c.on = q.on;
-      for (int i = 0; i < 3; ++i) {
-        c.n[i] = q.n[i];
-        c.o[i] = q.o[i];
-        c.a[i] = q.a[i];
-        c.b[i] = q.b[i];
+      for (int k = 0; k < 3; ++k) {
+        c.n[k] = q.n[k];
+        c.o[k] = q.o[k];
+        c.a[k] = q.a[k];
+        c.b[k] = q.b[k];
       }
-      c.quad = list[k];
+      c.quad = key.rec;
+      pc.push_back(c);
     }
     const Candidate* C = pc.data();
     const int nc = static_cast<int>(pc.size());
+    int hint = -1;  // the last hit of the tile (the pixel to the left, or above at a row's start)
     for (int y = tile.y0; y < tile.y1; ++y) {
       float* irr = irradiance.ptr<float>(y);
       int* id = ids.ptr<int>(y);
       float* tt = tmat.ptr<float>(y);
+      int* hk = hit_k.ptr<int>(y);
       for (int x = tile.x0; x < tile.x1; ++x) {
         const float* d = camera_.ray(x, y);
-        const Sample s = castRay(d, C, nc);
+        const Sample s = castRay(d, C, nc, hint, &hk[x]);
+        if (hk[x] >= 0) hint = hk[x];
         irr[x] = shade(Q, s, camera_.pixelAngle(x, y));
         id[x] = s.quad >= 0 ? Q[s.quad].id : -1;
         tt[x] = s.quad >= 0 ? s.t * d[2] : 0.f;
@@ -354,10 +436,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
     // Pixels whose 4-neighbours see another quad: average 4 rotated-grid sub-pixel rays.
     static const float kOff[4][2] = {{0.125f, 0.375f}, {0.375f, -0.125f}, {-0.125f, -0.375f}, {-0.375f, 0.125f}};
     // Pieces of one split surface meet without an edge: compare surfaces, not quads.
-    std::vector<int> surface(quads.size() + 1);
-    surface[0] = -1;
-    for (size_t i = 0; i < quads.size(); ++i) surface[i + 1] = quads[i].surface;
-    const int* surf = surface.data() + 1;  // surf[-1] = -1 (no hit)
+    const int* surf = surface_.data() + 1;  // surf[-1] = -1 (no hit)
     cv::Mat out = irradiance.clone();
     tbb::parallel_for(0, ntiles, [&](int ti) {
       const Tile& tile = tiles_[static_cast<size_t>(ti)];
@@ -365,6 +444,7 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
       const int nc = static_cast<int>(packed[static_cast<size_t>(ti)].size());
       for (int y = tile.y0; y < tile.y1; ++y) {
         const int* id = ids.ptr<int>(y);
+        const int* hk = hit_k.ptr<int>(y);
         const int* up = ids.ptr<int>(std::max(0, y - 1));
         const int* dn = ids.ptr<int>(std::min(h - 1, y + 1));
         float* o = out.ptr<float>(y);
@@ -389,7 +469,8 @@ void Renderer::renderIrradiance(const SE3& T_world_cam, cv::Mat& irradiance, cv:
               d[k] = (1 - ay) * ((1 - ax) * r00[k] + ax * r10[k]) + ay * ((1 - ax) * r01[k] + ax * r11[k]);
             const float inv = 1.f / std::sqrt(dot3(d, d));
             for (float& e : d) e *= inv;
-            const Sample s = castRay(d, C, nc);
+            int k_sub;
+            const Sample s = castRay(d, C, nc, hk[x], &k_sub);
             acc += shade(Q, s, camera_.pixelAngle(x, y));
           }
           o[x] = 0.25f * acc;

@@ -62,6 +62,18 @@ Eigen::Vector2d lapPoint(double s, Eigen::Vector2d* dir) {
   return {};
 }
 
+/// A small wide pinhole camera (320 x 120, 82 degrees across), cheap to render.
+SynthCameraOptions smallCamera() {
+  SynthCameraOptions co;
+  co.width = 320;
+  co.height = 120;
+  co.fx = co.fy = 185;
+  co.cx = 159.5;
+  co.cy = 59.5;
+  co.distortion = {};
+  return co;
+}
+
 double lapLength() { return 2 * 96 + 2 * 56 + 4 * 0.5 * M_PI * 12; }
 
 /// The test drive: a crossing street (x = 60, y from -60 to 140, crossing the block's bottom and
@@ -163,13 +175,7 @@ TEST(StreetTest, RevisitsAddNothingAndLookTheSame) {
     ASSERT_LT((a.quads()[i].edge_u - b.quads()[i].edge_u).norm(), 1e-6) << i;
   }
   // The same place on both laps: the same image.
-  SynthCameraOptions co;
-  co.width = 320;
-  co.height = 120;
-  co.fx = co.fy = 185;
-  co.cx = 159.5;
-  co.cy = 59.5;
-  co.distortion = {};
+  const SynthCameraOptions co = smallCamera();
   const SynthCamera cam(co);
   const Renderer rb(b, cam);
   const size_t first = 201 + 30, second = first + static_cast<size_t>(std::floor(lapLength()));
@@ -185,6 +191,51 @@ TEST(StreetTest, RevisitsAddNothingAndLookTheSame) {
   cv::Scalar mean, sd;
   cv::meanStdDev(f1.image, mean, sd);
   EXPECT_GT(sd[0], 10.0);
+}
+
+TEST(StreetTest, RendersWhatTheBruteForceRayCastSees) {
+  // The renderer skips whole clusters of quads outside the image's cone (a street has hundreds
+  // of 16 m cells): it must never drop a visible quad, whichever way the camera looks (along the
+  // street, sideways into facades, up at the sky, down at the road, back over the shoulder).
+  const SceneOptions o = streetOptions();
+  const Scene scene = buildScene(o, 2, testDrive(1));
+  ASSERT_GT(scene.quads().size(), 1000u);
+  const SynthCameraOptions co = smallCamera();
+  const SynthCamera cam(co);
+  const Renderer renderer(scene, cam);
+  // Compared by depth: the street's ground and road pieces overlap where streets meet (coplanar,
+  // the same surface mapped by world position), so which of them wins a pixel is a tie.
+  int n = 0, wrong = 0, ties = 0, hits = 0;
+  Eigen::Vector2d d;
+  for (double s : {5.0, 47.0, 130.0, 210.0}) {
+    const Eigen::Vector2d p = lapPoint(s, &d);
+    const SE3 ahead = carPose(p, d);
+    for (const Vec3& turn : {Vec3(0, 0, 0), Vec3(0, 1.3, 0), Vec3(0, -2.2, 0), Vec3(0, M_PI, 0), Vec3(0.9, 0, 0),
+                             Vec3(-0.7, 0.4, 0.3)}) {
+      const SE3 T = ahead * SE3(so3Exp(turn), Vec3::Zero());
+      const RenderedFrame f = renderer.render(T);
+      for (int y = 2; y < co.height; y += 5)
+        for (int x = 1; x < co.width; x += 5) {
+          const float* r = cam.ray(x, y);
+          const Vec3 ray(r[0], r[1], r[2]);
+          const auto hit = scene.intersect(T.translation(), T.rotation() * ray);
+          const int id = f.quad_id.at<int>(y, x);
+          ++n;
+          hits += hit.has_value();
+          if (!hit || id < 0) {
+            wrong += hit.has_value() != (id >= 0);
+            continue;
+          }
+          const double z = hit->t * ray.z(), dz = std::abs(f.depth.at<float>(y, x) - z);
+          if (dz > 1e-4 * z + 1e-5) ++wrong;
+          else ties += id != hit->quad;
+        }
+    }
+  }
+  std::printf("%d rays, %d hits, %d other quads at the same depth, %d wrong\n", n, hits, ties, wrong);
+  EXPECT_GT(n, 30000);
+  EXPECT_GT(hits, n / 2);
+  EXPECT_LE(wrong, n / 2000);
 }
 
 TEST(StreetTest, Kitti00Clearance) {

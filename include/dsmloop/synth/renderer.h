@@ -88,6 +88,17 @@ class Renderer {
   // 128-pixel regions, theirs against 32- and then 16-pixel regions, theirs against each 8x8 tile.
   std::vector<std::vector<Tile>> levels_;  // coarse to fine: the whole image, 128, 32, 16
   std::vector<Tile> tiles_;
+  /// Quads grouped by where they are (16 m cells over their bounding spheres' centres), with a
+  /// sphere holding all their spheres: a cluster whose sphere lies outside the image's cone is
+  /// skipped whole, so a frame tests the clusters and the quads of those in view, not every quad
+  /// (KITTI 00's street: 1,838 clusters of 67k quads, 130-1,200 of them in view).
+  struct Cluster {
+    Vec3 centre;
+    double radius;
+    std::vector<int> quads;  // ascending
+  };
+  std::vector<Cluster> clusters_;
+  std::vector<int> surface_;  // surface_[i + 1]: quad i's surface, surface_[0] = -1 (no hit)
 };
 
 }  // namespace dsmloop::synth
