@@ -9,6 +9,8 @@
 # speed). The subsampled real sequences (frame gap) are bench/subsampled_bench.sh.
 #   bench/hard_motion_bench.sh [OUT_DIR] [MODE: det|threaded] [RATES] [RUNS]
 # RATES default "50 100 200 300"; RUNS (default 1) runs with seeds 1..RUNS per render.
+# EXTRA_YAML (environment): top-level YAML lines appended to the mode file, e.g.
+# EXTRA_YAML='photometric: false' to run the realistic renders without their calibration.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-out/bench_hard_motion}
@@ -21,6 +23,7 @@ case "$MODE" in det|threaded) ;; *) echo "hard_motion_bench: MODE must be det or
 mkdir -p "$OUT"
 CFG="$OUT/mode.yaml"
 if [ "$MODE" = det ]; then printf 'system:\n  mapping_thread: false\n' > "$CFG"; else printf 'system:\n  mapping_thread: true\n' > "$CFG"; fi
+[ -n "${EXTRA_YAML:-}" ] && printf '%s\n' "$EXTRA_YAML" >> "$CFG"
 ROWS="$OUT/rows.tsv"
 : > "$ROWS"
 

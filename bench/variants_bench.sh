@@ -15,12 +15,20 @@
 # (frames wrong over 10 frames without a reported loss, `dsmloop eval --silent`) and map segments
 # from run.json. The EuRoC-driven
 # breadth renders are ../shared/tools/breadth_euroc_room.sh OUT -- ARGS.
+# Environment: LOOK=realistic renders with --realistic (auto-exposure, vignetting, response curve,
+# noise, motion blur, and the photometric calibration files beside the images) into synthr_*
+# folders; RENDERS_BOTH_WAYS=1 runs each render backwards too (--reverse); SHARED=0 leaves the
+# shared real sequences out.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-out/bench_variants}
 MODE=${2:-det}
 RUNS=${3:-1}
 VARIANTS=${4:-"huber=--robust,huber tdist=--robust,tdist"}
+LOOK=${LOOK:-plain}
+RENDERS_BOTH_WAYS=${RENDERS_BOTH_WAYS:-0}
+SHARED=${SHARED:-1}
+case "$LOOK" in plain|realistic) ;; *) echo "variants_bench: LOOK must be plain or realistic" >&2; exit 2 ;; esac
 BIN=${DSMLOOP_BIN:-build/bin/dsmloop}
 DATA=${DSMLOOP_DATA:-../shared/data}
 [ -x "$BIN" ] || { echo "variants_bench: no $BIN: build first" >&2; exit 2; }
@@ -66,13 +74,17 @@ PY
   done
 }
 
-if [ -d "$DATA/kitti00_0-199" ]; then
+if [ "$SHARED" = 0 ]; then
+  :
+elif [ -d "$DATA/kitti00_0-199" ]; then
   run_one "kitti00 fwd" "$DATA/kitti00_0-199" "$DATA/kitti00_0-199"
   run_one "kitti00 bwd" "$DATA/kitti00_0-199" "$DATA/kitti00_0-199" --reverse
 else
   echo "variants_bench: $DATA/kitti00_0-199 absent: KITTI skipped" >&2
 fi
-if [ -d "$DATA/desk_checkerboard" ]; then
+if [ "$SHARED" = 0 ]; then
+  :
+elif [ -d "$DATA/desk_checkerboard" ]; then
   run_one "desk fwd" "$DATA/desk_checkerboard" "$DATA/desk_checkerboard/groundtruth_tum.txt"
   run_one "desk bwd" "$DATA/desk_checkerboard" "$DATA/desk_checkerboard/groundtruth_tum.txt" --reverse
 else
@@ -80,9 +92,11 @@ else
 fi
 for spec in room:circle:1 room:circle:2 room:circle:3 room:figure8:1 room:excursion:1 corridor:corridor_laps:1 corridor:corridor_laps:2; do
   IFS=: read -r s t seed <<< "$spec"
-  d="$OUT/synth_${s}_${t}_$seed"
-  [ -f "$d/groundtruth_tum.txt" ] || "$BIN" synth --scene "$s" --trajectory "$t" --frames 400 --seed "$seed" --out "$d" --force > /dev/null
-  run_one "synth $s $t seed $seed" "$d" "$d/groundtruth_tum.txt"
+  if [ "$LOOK" = realistic ]; then d="$OUT/synthr_${s}_${t}_$seed"; look=(--realistic); lname=" realistic"
+  else d="$OUT/synth_${s}_${t}_$seed"; look=(); lname=""; fi
+  [ -f "$d/groundtruth_tum.txt" ] || "$BIN" synth --scene "$s" --trajectory "$t" --frames 400 --seed "$seed" "${look[@]}" --out "$d" --force > /dev/null
+  run_one "synth$lname $s $t seed $seed" "$d" "$d/groundtruth_tum.txt"
+  if [ "$RENDERS_BOTH_WAYS" = 1 ]; then run_one "synth$lname $s $t seed $seed bwd" "$d" "$d/groundtruth_tum.txt" --reverse; fi
 done
 
 # The table: every run, then per sequence and variant the median over the runs.
