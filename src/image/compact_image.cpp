@@ -2,6 +2,9 @@
 
 #include <opencv2/imgcodecs.hpp>
 #include <stdexcept>
+#include <vector>
+
+#include "dsmloop/io/photometric.h"
 
 namespace dsmloop {
 
@@ -14,6 +17,22 @@ std::shared_ptr<const CompactImage> CompactImage::encode(const cv::Mat& image) {
     // Level 1 with Huffman-only coding: as small as the slow settings on noisy images, 3-5x faster.
     const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY};
     if (cv::imencode(".png", image, c->png_, params)) {
+      c->png_.shrink_to_fit();
+      return c;
+    }
+    c->png_.clear();
+  } else if (image.type() == CV_32FC1) {
+    // On the irradiance grid: k / steps exactly, k a 16-bit integer. Checked pixel by pixel
+    // (round trip), so anything else (off the grid, negative, too large, NaN) stays raw.
+    cv::Mat k, back;
+    image.convertTo(k, CV_16U, kIrradianceSteps);
+    k.convertTo(back, CV_32F, 1.0 / kIrradianceSteps);
+    cv::Mat differs;
+    cv::compare(back, image, differs, cv::CMP_NE);
+    const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY};
+    // checkRange refuses NaN and infinities (OpenCV's compare does not flag a NaN against 0).
+    if (cv::checkRange(image, true, nullptr, 0.0, 65536.0 / kIrradianceSteps) && cv::countNonZero(differs) == 0 &&
+        cv::imencode(".png", k, c->png_, params)) {
       c->png_.shrink_to_fit();
       return c;
     }
@@ -43,8 +62,13 @@ std::shared_ptr<const CompactImage> CompactImage::fromRaw(const cv::Mat& raw) {
 cv::Mat CompactImage::decode() const {
   if (!raw_.empty()) return raw_;
   cv::Mat out = cv::imdecode(png_, cv::IMREAD_UNCHANGED);
-  if (out.empty() || out.cols != width_ || out.rows != height_ || out.type() != CV_8UC1)
+  if (out.empty() || out.cols != width_ || out.rows != height_ || (out.type() != CV_8UC1 && out.type() != CV_16UC1))
     throw std::runtime_error("CompactImage::decode: the stored image does not decode");
+  if (out.type() == CV_16UC1) {
+    cv::Mat f;
+    out.convertTo(f, CV_32F, 1.0 / kIrradianceSteps);
+    return f;
+  }
   return out;
 }
 

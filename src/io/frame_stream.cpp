@@ -70,7 +70,8 @@ StreamFrame FrameStream::prepare(size_t i) const {
     }
   }
   if (use_photometric_) {
-    f.image = undistorter_.undistort(applyPhotometric(dataset_.photometric(), raw));
+    // On the 1/4 grey-level grid: what the keyframes keep compressed is then exact.
+    f.image = quantiseIrradiance(undistorter_.undistort(applyPhotometric(dataset_.photometric(), raw)));
   } else if (options_.to_float) {
     cv::Mat fl;
     raw.convertTo(fl, CV_32F);

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <random>
 
+#include "dsmloop/io/photometric.h"
 #include "dsmloop/system/map_file.h"
 #include "dsmloop/util/error.h"
 
@@ -38,8 +39,9 @@ struct Fixture {
       k->fixed = i < 3;
       k->last_used = static_cast<size_t>(i + 2);
       k->segment = i < 4 ? 0 : 1;
-      cv::Mat img(cam.height, cam.width, i == 2 ? CV_32FC1 : CV_8UC1);
+      cv::Mat img(cam.height, cam.width, i == 2 || i == 3 ? CV_32FC1 : CV_8UC1);
       cv::randu(img, 0, 255);
+      if (i == 3) img = quantiseIrradiance(img);  // calibrated irradiance: kept as a 16-bit PNG
       if (i == 4) k->image = img;  // still in the window: image, no compact form yet
       else k->compact_image = CompactImage::encode(img);
       for (int c = 0; c < 3; ++c) {

@@ -431,10 +431,10 @@ TEST_F(Pipeline, KidnappedCameraIsNotRelocalisedIntoTheOldMap) {
 }
 
 // A realistic sequence (response with gamma 1.8, vignetting, auto-exposure with exposure times,
-// noise) run with its photometric calibration applied: the frames reach tracking as float
-// irradiance (corners and the initialiser get an 8-bit copy), and the trajectory is as good as
-// the plain sequence's bound.
-TEST(PipelinePhotometric, CalibratedIrradianceIsTracked) {
+// noise) run with the default configuration applies its photometric calibration: the frames
+// reach tracking as float irradiance (corners and the initialiser get an 8-bit copy), and the
+// trajectory is as good as the plain sequence's bound. `photometric: false` leaves it unapplied.
+TEST(PipelinePhotometric, CalibratedIrradianceIsTrackedByDefault) {
   namespace fs = std::filesystem;
   synth::SynthOptions so = roomCircle(120, 5);
   so.realism.gamma = 1.8;
@@ -445,7 +445,6 @@ TEST(PipelinePhotometric, CalibratedIrradianceIsTracked) {
   synth::renderDataset(so, ds);
   RunConfig cfg;
   cfg.system.mapping_thread = false;
-  cfg.photometric = true;
   const std::string out = tempDir("photometric_out");
   const RunSummary s = runDataset(ds, cfg, out, false);
   const Trajectory gt = readTrajectory(ds + "/groundtruth_tum.txt");
@@ -454,8 +453,16 @@ TEST(PipelinePhotometric, CalibratedIrradianceIsTracked) {
   EXPECT_GE(s.frames_tracked, 110u);
   EXPECT_LT(ape, 0.01 * len);
   EXPECT_NE(readFile(out + "/run.json").find("\"photometric_applied\": true"), std::string::npos);
+  // Off on request: the 8-bit images as they are.
+  RunConfig off = cfg;
+  off.photometric = false;
+  const std::string out_off = tempDir("photometric_off");
+  const RunSummary s_off = runDataset(ds, off, out_off, false);
+  EXPECT_GE(s_off.frames_tracked, 1u);
+  EXPECT_NE(readFile(out_off + "/run.json").find("\"photometric_applied\": false"), std::string::npos);
   fs::remove_all(ds);
   fs::remove_all(out);
+  fs::remove_all(out_off);
 }
 
 // Frames dropped as --realtime drops them (System::skipFrame): after three dropped frames the

@@ -20,4 +20,15 @@ PhotometricCalibration readPhotometricCalibration(const std::string& pcalib_path
 /// With an empty calibration it is the plain conversion to float (values 0..255).
 cv::Mat applyPhotometric(const PhotometricCalibration& calib, const cv::Mat& grey8);
 
+/// Steps per grey level of the grid the irradiance is rounded to before tracking: 1/4 grey
+/// level, a rounding error of 0.07 grey levels (RMS), 20x below a camera's noise, and as fine as
+/// the 8-bit input down to grey level 20 under a gamma-1.8 response (G^-1 packs the darkest
+/// levels closest). On that grid a float image is an exact 16-bit image, which CompactImage
+/// keeps losslessly as a 16-bit PNG (2x the 8-bit PNG on a noisy image; 1/8 would be 2.6x, the
+/// raw floats 8.7x).
+constexpr int kIrradianceSteps = 4;
+
+/// Rounds a CV_32F image to the grid of kIrradianceSteps steps, clamped to [0, 65535 / steps].
+cv::Mat quantiseIrradiance(const cv::Mat& irradiance);
+
 }  // namespace dsmloop

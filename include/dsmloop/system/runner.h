@@ -15,10 +15,11 @@ struct RunConfig {
   bool realtime = false;  ///< feed frames at the sequence's rate; frames that arrive while busy are dropped
   int queue_capacity = 8; ///< frames decoded ahead
   /// Apply the dataset's photometric calibration (TUM monoVO pcalib.txt / vignette.png) when it
-  /// has one: tracking then works on the float irradiance G^-1(I) / V(x) instead of I.
-  /// Off by default: on realistic synthetic sequences it helped forwards and hurt backwards
-  /// (docs/BENCHMARKS.md).
-  bool photometric = false;
+  /// has one: tracking then works on the float irradiance G^-1(I) / V(x) instead of I. On by
+  /// default (a dataset without calibration files is tracked as it is): on realistic renders
+  /// without it the odometry breaks forwards with every frame posed (docs/BENCHMARKS.md,
+  /// "Photometric calibration on by default").
+  bool photometric = true;
   /// Worker threads of the parallel parts (the BA's linearisation, tracing; TBB), besides the
   /// tracking, mapping and loop threads. 0: one per core. The deterministic mode gives the same
   /// trajectory for every value (tested).
