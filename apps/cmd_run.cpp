@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "commands.h"
+#include "dsmloop/place/vocabulary.h"
 #include "dsmloop/system/map_file.h"
 #include "dsmloop/system/runner.h"
 #include "dsmloop/util/interrupt.h"
@@ -115,6 +116,19 @@ const bool registered = dsmloop::app::registerCommand("run", [](CLI::App& root, 
       return;
     }
     if (args->dataset.empty()) throw dsmloop::InputError("run: a DATASET argument is required");
+    // Loop closure asked for by name (as the bench's dsm-loop preset does) is not quietly left
+    // out: without a vocabulary the run is refused (by default it only warns and runs without).
+    if (args->loop == "on") {
+      if (cfg.system.vocabulary == "none")
+        throw dsmloop::InputError("run: --loop on needs place recognition, and --vocab none turns it off");
+      if (cfg.system.vocabulary.empty()) {
+        try {
+          (void)dsmloop::defaultVocabularyPath();
+        } catch (const dsmloop::InputError& e) {
+          throw dsmloop::InputError(std::string("run: --loop on: ") + e.what());
+        }
+      }
+    }
     std::unique_ptr<dsmloop::view::LiveView> live;
     if (args->view) {
       dsmloop::view::LiveViewOptions vo;

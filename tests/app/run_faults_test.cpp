@@ -238,6 +238,34 @@ TEST_F(RunFaults, OddFramesInTheMiddleAreConvertedOrNamedAndSkipped) {
   }
 }
 
+TEST_F(RunFaults, LoopClosureAskedForWithoutAVocabularyIsRefused) {
+  // --vocab none with --loop on.
+  auto r = runDsmloop("run " + seq().string() + " --out " + (suiteDir() / "novocab").string() + " --loop on --vocab none", false);
+  EXPECT_EQ(r.code, 2) << r.err;
+  EXPECT_NE(r.err.find("--loop on"), std::string::npos) << r.err;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;
+  EXPECT_FALSE(fs::exists(suiteDir() / "novocab" / "trajectory.txt"));
+  // A binary copied away from its data/vocab finds no default vocabulary: refused with --loop
+  // on (by default it warns and runs without loop closure).
+  if (fs::exists("/usr/local/share/dsmloop/vocab/default.dsmvoc") || fs::exists("/usr/share/dsmloop/vocab/default.dsmvoc"))
+    GTEST_SKIP() << "a vocabulary is installed: a copied binary finds it";
+  const fs::path bin = suiteDir() / "copied" / "bin" / "dsmloop";
+  fs::create_directories(bin.parent_path());
+  fs::copy_file(DSMLOOP_BINARY, bin, fs::copy_options::overwrite_existing);
+  const std::string cmd = bin.string() + " run " + seq().string() + " --out " + (suiteDir() / "copied_out").string() + " --no-progress";
+  const std::string sh = "bash -c \"" + cmd + " --loop on\" 2>&1";
+  FILE* p = ::popen(sh.c_str(), "r");
+  ASSERT_NE(p, nullptr);
+  std::string text;
+  char buf[4096];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) text.append(buf, n);
+  const int status = ::pclose(p);
+  ASSERT_TRUE(WIFEXITED(status)) << text;
+  EXPECT_EQ(WEXITSTATUS(status), 2) << text;
+  EXPECT_NE(text.find("--loop on: default vocabulary data/vocab/default.dsmvoc not found"), std::string::npos) << text;
+}
+
 TEST_F(RunFaults, DuplicatedTimestampsAreOneLineAndExit2) {
   const fs::path d = copySequence("dup");
   const fs::path csv = d / "mav0/cam0/data.csv";
