@@ -1,6 +1,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <chrono>
 #include <thread>
 
@@ -177,7 +178,11 @@ TEST(FrameStream, PhotometricAndFloatOutput) {
   for (int y = 0; y < 12; y += 5)
     for (int x = 0; x < 16; x += 3) {
       const int I = raw.at<uint8_t>(y, x);
-      EXPECT_NEAR(f->image.at<float>(y, x), I * I / 255.0 / 0.5, 1e-3);
+      // G^-1(I) / V, rounded to the irradiance grid (quarter grey levels): within half a step,
+      // and exactly on the grid.
+      const float v = f->image.at<float>(y, x);
+      EXPECT_NEAR(v, I * I / 255.0 / 0.5, 0.5 / kIrradianceSteps + 1e-6);
+      EXPECT_EQ(v * kIrradianceSteps, std::round(v * kIrradianceSteps));
     }
 }
 
