@@ -24,9 +24,7 @@ std::shared_ptr<const CompactImage> CompactImage::encode(const cv::Mat& image) {
   } else if (image.type() == CV_32FC1) {
     // On the irradiance grid: k / steps exactly, k a 16-bit integer. Checked pixel by pixel
     // (round trip), so anything else (off the grid, negative, too large, NaN) stays raw.
-    cv::Mat k, back;
-    image.convertTo(k, CV_16U, kIrradianceSteps);
-    k.convertTo(back, CV_32F, 1.0 / kIrradianceSteps);
+    const cv::Mat k = irradianceToSteps(image), back = stepsToIrradiance(k);
     cv::Mat differs;
     cv::compare(back, image, differs, cv::CMP_NE);
     const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, 1, cv::IMWRITE_PNG_STRATEGY, cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY};
@@ -64,12 +62,7 @@ cv::Mat CompactImage::decode() const {
   cv::Mat out = cv::imdecode(png_, cv::IMREAD_UNCHANGED);
   if (out.empty() || out.cols != width_ || out.rows != height_ || (out.type() != CV_8UC1 && out.type() != CV_16UC1))
     throw std::runtime_error("CompactImage::decode: the stored image does not decode");
-  if (out.type() == CV_16UC1) {
-    cv::Mat f;
-    out.convertTo(f, CV_32F, 1.0 / kIrradianceSteps);
-    return f;
-  }
-  return out;
+  return out.type() == CV_16UC1 ? stepsToIrradiance(out) : out;
 }
 
 }  // namespace dsmloop

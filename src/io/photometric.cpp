@@ -81,12 +81,20 @@ cv::Mat applyPhotometric(const PhotometricCalibration& calib, const cv::Mat& gre
   return out;
 }
 
-cv::Mat quantiseIrradiance(const cv::Mat& irradiance) {
+cv::Mat irradianceToSteps(const cv::Mat& irradiance) {
   CV_Assert(irradiance.type() == CV_32FC1);
-  cv::Mat steps, out;
+  cv::Mat steps;
   irradiance.convertTo(steps, CV_16U, kIrradianceSteps);  // rounds to nearest, saturates at 0 and 65535
-  steps.convertTo(out, CV_32F, 1.0 / kIrradianceSteps);   // exact: k / 4 for k < 2^24
+  return steps;
+}
+
+cv::Mat stepsToIrradiance(const cv::Mat& steps) {
+  CV_Assert(steps.type() == CV_16UC1);
+  cv::Mat out;
+  steps.convertTo(out, CV_32F, 1.0 / kIrradianceSteps);  // exact: k / 4 for k < 2^24
   return out;
 }
+
+cv::Mat quantiseIrradiance(const cv::Mat& irradiance) { return stepsToIrradiance(irradianceToSteps(irradiance)); }
 
 }  // namespace dsmloop

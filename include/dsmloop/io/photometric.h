@@ -28,6 +28,11 @@ cv::Mat applyPhotometric(const PhotometricCalibration& calib, const cv::Mat& gre
 /// raw floats 8.7x).
 constexpr int kIrradianceSteps = 4;
 
+/// A CV_32F irradiance image in grid steps: CV_16U, rounded to the nearest step, clamped to
+/// [0, 65535].
+cv::Mat irradianceToSteps(const cv::Mat& irradiance);
+/// Grid steps (CV_16U) back to irradiance (CV_32F, exactly k / kIrradianceSteps).
+cv::Mat stepsToIrradiance(const cv::Mat& steps);
 /// Rounds a CV_32F image to the grid of kIrradianceSteps steps, clamped to [0, 65535 / steps].
 cv::Mat quantiseIrradiance(const cv::Mat& irradiance);
 
