@@ -19,6 +19,7 @@
 #include <map>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "cli_runner.h"
@@ -39,6 +40,20 @@ std::vector<fs::path> partialFiles(const fs::path& dir) {
 }
 
 fs::path suiteDir() { return fs::temp_directory_path() / ("dsmloop_run_faults_" + std::to_string(::getpid())); }
+
+// Runs `bash -c "CMD"` with stderr merged into stdout: its exit code (-1 if it did not exit
+// normally) and its output.
+std::pair<int, std::string> bashOutput(const std::string& cmd) {
+  const std::string sh = "bash -c \"" + cmd + "\" 2>&1";
+  FILE* p = ::popen(sh.c_str(), "r");
+  if (p == nullptr) return {-1, "popen failed"};
+  std::string text;
+  char buf[4096];
+  size_t n;
+  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) text.append(buf, n);
+  const int status = ::pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, text};
+}
 
 class RunFaults : public ::testing::Test {
  protected:
@@ -168,16 +183,8 @@ TEST_F(RunFaults, AFullDiskIsOneLineNamingTheFileAndLeavesNoFileThatLooksComplet
   const fs::path out = suiteDir() / "full";
   const std::string cmd = "trap '' XFSZ; ulimit -f 64; exec " + std::string(DSMLOOP_BINARY) + " run " + seq().string() + " --out " +
                           out.string() + " --loop off --no-progress";
-  const std::string sh = "bash -c \"" + cmd + "\" 2>&1";
-  FILE* p = ::popen(sh.c_str(), "r");
-  ASSERT_NE(p, nullptr);
-  std::string text;
-  char buf[4096];
-  size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) text.append(buf, n);
-  const int status = ::pclose(p);
-  ASSERT_TRUE(WIFEXITED(status)) << text;
-  EXPECT_EQ(WEXITSTATUS(status), 2) << text;
+  const auto [code, text] = bashOutput(cmd);
+  EXPECT_EQ(code, 2) << text;
   const std::string line = "dsmloop: error: " + (out / "map.ply").string() + ": write failed: File too large";
   EXPECT_NE(text.find(line), std::string::npos) << text;
   EXPECT_FALSE(fs::exists(out / "map.ply"));
@@ -252,17 +259,9 @@ TEST_F(RunFaults, LoopClosureAskedForWithoutAVocabularyIsRefused) {
   const fs::path bin = suiteDir() / "copied" / "bin" / "dsmloop";
   fs::create_directories(bin.parent_path());
   fs::copy_file(DSMLOOP_BINARY, bin, fs::copy_options::overwrite_existing);
-  const std::string cmd = bin.string() + " run " + seq().string() + " --out " + (suiteDir() / "copied_out").string() + " --no-progress";
-  const std::string sh = "bash -c \"" + cmd + " --loop on\" 2>&1";
-  FILE* p = ::popen(sh.c_str(), "r");
-  ASSERT_NE(p, nullptr);
-  std::string text;
-  char buf[4096];
-  size_t n;
-  while ((n = std::fread(buf, 1, sizeof buf, p)) > 0) text.append(buf, n);
-  const int status = ::pclose(p);
-  ASSERT_TRUE(WIFEXITED(status)) << text;
-  EXPECT_EQ(WEXITSTATUS(status), 2) << text;
+  const auto [code, text] =
+      bashOutput(bin.string() + " run " + seq().string() + " --out " + (suiteDir() / "copied_out").string() + " --no-progress --loop on");
+  EXPECT_EQ(code, 2) << text;
   EXPECT_NE(text.find("--loop on: default vocabulary data/vocab/default.dsmvoc not found"), std::string::npos) << text;
 }
 
